@@ -1,0 +1,44 @@
+# One venv at .venv; every target installs what it needs first.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= results/demo
+export MUJOCO_GL ?= osmesa
+export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
+
+.PHONY: demo test bench lint experiments osmesa clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+# OSMesa for headless MuJoCo rendering: installed with apt-get when missing and possible.
+osmesa:
+	@if ldconfig -p 2>/dev/null | grep -q libOSMesa; then :; \
+	elif command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	  echo "installing libosmesa6 ..."; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libosmesa6 >/dev/null) \
+	    || echo "warning: could not install libosmesa6; rendering tests will be skipped"; \
+	else echo "warning: libOSMesa not found and apt-get unavailable; rendering tests will be skipped"; fi
+
+demo: $(STAMP) osmesa
+	$(PY) -m hlmdp demo point_mass_four_rooms --out $(OUT)
+
+test: $(STAMP) osmesa
+	$(PY) -m pytest -q -n 2
+
+bench: $(STAMP) osmesa
+	$(PY) -m benchmarks
+
+experiments: $(STAMP) osmesa
+	$(PY) -m hlmdp experiment all --out results/experiments
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check hlmdp tests experiments benchmarks
+	$(VENV)/bin/ruff format --check hlmdp tests experiments benchmarks
+
+clean:
+	rm -rf $(VENV) results .cache

@@ -1,0 +1,12 @@
+"""hlmdp: hierarchical multitask linearly-solvable MDPs.
+
+Conventions (binding across the package): states are indexed interior first, then boundary,
+``S = [I | B]``; ``P[s, s']`` is row-stochastic; ``q[s] = exp(r[s])`` with ``r <= 0``; a task is its
+boundary vector ``q_B``; desirability ``z = exp(-v)`` with ``z_B = q_B``.
+"""
+
+from hlmdp.lmdp import LMDP, check_lmdp
+
+__version__ = "0.1.0"
+
+__all__ = ["LMDP", "__version__", "check_lmdp"]

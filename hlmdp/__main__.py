@@ -1,0 +1,3 @@
+from hlmdp.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,98 @@
+"""Command line: ``hlmdp experiment``, ``hlmdp demo``, ``hlmdp evaluate``.
+
+Subcommands owned by other modules are attached lazily: a module that provides
+``add_arguments(parser)`` and ``main(args) -> int`` (``hlmdp.mujoco.demo``, ``hlmdp.evaluate``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+__all__ = ["main"]
+
+_PLUGINS = {
+    "demo": ("hlmdp.mujoco.demo", "run a MuJoCo scene end to end (graph, solve, execute, render)"),
+    "evaluate": ("hlmdp.evaluate", "evaluate a policy in a registered gymnasium environment"),
+}
+
+
+def _parse_value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from hlmdp.experiment import find_experiments, run_experiment
+
+    found = find_experiments(args.dir)
+    if args.list or not args.ids:
+        width = max(len(k) for k in found) if found else 0
+        for k, e in found.items():
+            print(f"{k:<{width}}  {e.thesis:<12}  {e.title}")
+        return 0
+    ids = list(found) if args.ids == ["all"] else args.ids
+    unknown = [i for i in ids if i not in found]
+    if unknown:
+        print(f"unknown experiment(s): {', '.join(unknown)}; try 'hlmdp experiment --list'", file=sys.stderr)
+        return 2
+    overrides = {}
+    for item in args.set or []:
+        if "=" not in item:
+            print(f"--set expects key=value, got {item!r}", file=sys.stderr)
+            return 2
+        k, v = item.split("=", 1)
+        overrides[k] = _parse_value(v)
+    for i in ids:
+        rec = run_experiment(
+            found[i],
+            args.out,
+            quick=args.quick,
+            seeds=args.seeds,
+            overrides=overrides or None,
+            quiet=args.quiet,
+        )
+        print(f"{i}: {rec['seconds']:.1f} s -> {args.out}/{i}.json")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="hlmdp", description="Hierarchical multitask LMDPs: experiments, MuJoCo demos, evaluation."
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("experiment", help="run thesis experiments (JSON + PNG per id)")
+    e.add_argument("ids", nargs="*", help="experiment ids, or 'all'")
+    e.add_argument("--list", action="store_true", help="list the experiments")
+    e.add_argument("--quick", action="store_true", help="tiny budget smoke run")
+    e.add_argument("--seeds", type=int, default=None, help="number of seeds (default: the experiment's)")
+    e.add_argument("--out", default="results/experiments", help="output folder")
+    e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (JSON value)")
+    e.add_argument("--dir", default=None, help="experiments folder (default: the repo's experiments/)")
+    e.add_argument("--quiet", action="store_true", default=None, help="no progress bars")
+    e.set_defaults(func=_experiment)
+    for name, (modname, help_) in _PLUGINS.items():
+        sp = sub.add_parser(name, help=help_)
+        try:
+            mod = importlib.import_module(modname)
+        except ImportError as err:
+            sp.set_defaults(func=lambda a, err=err, n=name: _unavailable(n, err))
+            sp.add_argument("rest", nargs=argparse.REMAINDER)
+            continue
+        mod.add_arguments(sp)
+        sp.set_defaults(func=mod.main)
+    return p
+
+
+def _unavailable(name: str, err: Exception) -> int:
+    print(f"'hlmdp {name}' is not available: {err}", file=sys.stderr)
+    return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)

@@ -1,0 +1,53 @@
+"""The thesis domains (SPEC section 6), exact. Each builder returns a shadow-boundary :class:`~hlmdp.LMDP`.
+
+Domains are registered in :data:`DOMAINS` (name -> builder); :func:`make` builds one by name.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from hlmdp.domains._build import grid_lmdp, grid_passive, parse_layout, with_shadow_boundaries
+from hlmdp.domains.chains import THESIS_DRIFT, corridor, ring
+from hlmdp.domains.grids import FOUR_ROOMS_CORNERS, FOUR_ROOMS_DOORWAYS, four_rooms, four_rooms_layout, grid
+from hlmdp.lmdp import LMDP
+
+DOMAINS: dict[str, Callable[..., LMDP]] = {
+    "four_rooms": four_rooms,
+    "ring": ring,
+    "corridor": corridor,
+}
+
+
+def register(name: str, builder: Callable[..., LMDP]) -> None:
+    """Add a domain builder to :data:`DOMAINS`."""
+    if name in DOMAINS and DOMAINS[name] is not builder:
+        raise ValueError(f"domain {name!r} is already registered")
+    DOMAINS[name] = builder
+
+
+def make(name: str, **kwargs) -> LMDP:
+    """Build a registered domain by name."""
+    try:
+        return DOMAINS[name](**kwargs)
+    except KeyError:
+        raise ValueError(f"unknown domain {name!r}; registered: {', '.join(sorted(DOMAINS))}") from None
+
+
+__all__ = [
+    "DOMAINS",
+    "FOUR_ROOMS_CORNERS",
+    "FOUR_ROOMS_DOORWAYS",
+    "THESIS_DRIFT",
+    "corridor",
+    "four_rooms",
+    "four_rooms_layout",
+    "grid",
+    "grid_lmdp",
+    "grid_passive",
+    "make",
+    "parse_layout",
+    "register",
+    "ring",
+    "with_shadow_boundaries",
+]

@@ -1,0 +1,127 @@
+"""Small shared utilities: seeding, progress bars, atomic file output, provenance."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import sys
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "as_generator",
+    "atomic_path",
+    "progress",
+    "quiet_default",
+    "smooth",
+    "to_jsonable",
+    "versions",
+    "write_json",
+]
+
+
+def as_generator(seed: int | np.random.Generator | np.random.SeedSequence | None) -> np.random.Generator:
+    """Normalise ``int | Generator | SeedSequence | None`` to a ``numpy.random.Generator`` (no global state)."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is None or isinstance(seed, int | np.integer | np.random.SeedSequence):
+        return np.random.default_rng(seed)
+    raise TypeError(f"seed must be an int, numpy Generator, SeedSequence or None, got {type(seed).__name__}")
+
+
+def quiet_default() -> bool:
+    """Progress bars are quiet under ``CI=true`` or ``HLMDP_QUIET=1``."""
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes") or os.environ.get("HLMDP_QUIET") == "1"
+
+
+def progress(
+    iterable: Iterable | None = None,
+    *,
+    total: int | None = None,
+    desc: str | None = None,
+    quiet: bool | None = None,
+    **kw: Any,
+):
+    """A tqdm progress bar, silent under CI / ``--quiet``."""
+    from tqdm.auto import tqdm
+
+    disable = quiet_default() if quiet is None else quiet
+    return tqdm(iterable, total=total, desc=desc, disable=disable, leave=False, dynamic_ncols=True, **kw)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it over ``path`` (never a half file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy scalars/arrays (and nested containers) to JSON-serialisable Python objects."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating | float):
+        f = float(obj)
+        return f if np.isfinite(f) else (None if np.isnan(f) else ("inf" if f > 0 else "-inf"))
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: str | os.PathLike, obj: Any) -> Path:
+    """Write ``obj`` as indented JSON atomically (temp file, then rename)."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(to_jsonable(obj), indent=2) + "\n")
+    return path
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, the platform and the packages results depend on."""
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for name in ("hlmdp", "numpy", "scipy", "scikit-learn", "networkx", "mujoco", "dm-control", "gymnasium"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def smooth(x: Any, k: int = 10, axis: int = -1) -> np.ndarray:
+    """Centred moving average of Eqn A.6 (window ``k``; the window shrinks at both ends).
+
+    ``x_hat[i]`` is the mean of ``x[max(i - k//2, 0) : min(i + k//2, n - 1) + 1]``.
+    """
+    x = np.moveaxis(np.asarray(x, dtype=np.float64), axis, -1)
+    n = x.shape[-1]
+    h = k // 2
+    c = np.concatenate([np.zeros((*x.shape[:-1], 1)), np.cumsum(x, axis=-1)], axis=-1)
+    i = np.arange(n)
+    lo, hi = np.maximum(i - h, 0), np.minimum(i + h, n - 1) + 1
+    out = (c[..., hi] - c[..., lo]) / (hi - lo)
+    return np.moveaxis(out, -1, axis)
