@@ -1,0 +1,94 @@
+"""Action-based MDPs over the same states as an LMDP's interior (grid moves, taxi).
+
+An :class:`ActionMDP` is what a Q-learner or a gymnasium env acts in: ``n`` states (an LMDP's interior
+states, same indices), ``A`` actions, transitions ``T[a][s, s']`` (row-stochastic CSR per action), a
+per-step reward ``reward[s, a] <= 0``. Goals are chosen per task (a set of terminal states), not
+stored here; the LMDP's shadow boundaries are not part of the action-based model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from hlmdp.domains._build import GRID_MOVES
+
+__all__ = ["GRID_ACTIONS", "ActionMDP", "grid_mdp"]
+
+GRID_ACTIONS = ("up", "down", "left", "right", "stay")
+
+
+@dataclass(frozen=True)
+class ActionMDP:
+    """A finite MDP with ``A`` actions over ``n`` states.
+
+    Attributes:
+        T: tuple of ``A`` row-stochastic ``(n, n)`` CSR matrices, ``T[a][s, s'] = p(s' | s, a)``.
+        reward: ``(n, A)`` per-step rewards (``<= 0``).
+        actions: action names.
+        coords: optional ``(n, d)`` coordinates (grid cells), as the matching LMDP's.
+        name: a label.
+    """
+
+    T: tuple
+    reward: np.ndarray
+    actions: tuple[str, ...]
+    coords: np.ndarray | None = None
+    name: str = "mdp"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.T:
+            raise ValueError("an ActionMDP needs at least one action")
+        n = self.T[0].shape[0]
+        for a, Ta in enumerate(self.T):
+            if Ta.shape != (n, n):
+                raise ValueError(f"T[{a}] has shape {Ta.shape}, expected ({n}, {n})")
+            sums = np.asarray(Ta.sum(axis=1)).ravel()
+            if np.any(np.abs(sums - 1) > 1e-9):
+                s = int(np.flatnonzero(np.abs(sums - 1) > 1e-9)[0])
+                raise ValueError(f"row {s} of T[{a}] ({self.actions[a]}) sums to {sums[s]:.6g}, not 1")
+        if self.reward.shape != (n, len(self.T)):
+            raise ValueError(f"reward must have shape ({n}, {len(self.T)}), got {self.reward.shape}")
+        if len(self.actions) != len(self.T):
+            raise ValueError(f"{len(self.actions)} action names for {len(self.T)} actions")
+
+    @property
+    def n_states(self) -> int:
+        return self.T[0].shape[0]
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.T)
+
+    def passive(self, policy: Any = None) -> sp.csr_matrix:
+        """Markov chain under a state-independent action distribution (uniform by default), Eqn A.1."""
+        pi = np.full(self.n_actions, 1.0 / self.n_actions) if policy is None else np.asarray(policy, float)
+        out = sum(p * Ta for p, Ta in zip(pi, self.T, strict=True))
+        return sp.csr_matrix(out)
+
+
+def grid_mdp(free: Any, *, cost: float = 0.1, name: str = "grid") -> ActionMDP:
+    """Deterministic 5-action grid MDP (up, down, left, right, stay); blocked moves stay put.
+
+    States are the free cells in row-major order, the same indices as the grid LMDP's interior.
+    Every step costs ``cost`` (reward ``-cost``).
+    """
+    free = np.asarray(free, dtype=bool)
+    coords = np.argwhere(free)
+    n = len(coords)
+    index = -np.ones(free.shape, dtype=np.int64)
+    index[free] = np.arange(n)
+    H, W = free.shape
+    T = []
+    for dr, dc in GRID_MOVES:
+        r, c = coords[:, 0] + dr, coords[:, 1] + dc
+        ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        ok[ok] = free[r[ok], c[ok]]
+        target = np.where(ok, index[np.clip(r, 0, H - 1), np.clip(c, 0, W - 1)], np.arange(n))
+        T.append(sp.csr_matrix((np.ones(n), (np.arange(n), target)), shape=(n, n)))
+    reward = np.full((n, len(T)), -float(cost))
+    return ActionMDP(tuple(T), reward, GRID_ACTIONS, coords=coords, name=name, meta={"free": free})
