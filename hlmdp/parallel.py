@@ -1,0 +1,206 @@
+"""One small execution layer: pure work functions mapped over a backend.
+
+Backends:
+
+* ``"serial"``: in this process (the default for tests).
+* ``"process"``: stdlib ``ProcessPoolExecutor`` (the default on one machine).
+* ``"ray"`` / ``"dask"``: optional extras (``pip install hlmdp[ray]`` / ``hlmdp[dask]``), imported lazily;
+  ``address`` connects to an existing cluster, otherwise a local one is started.
+
+Work functions must be pure and importable (module-level): they receive plain data (configs, seeds,
+XML strings), never live ``MjModel`` objects, and their results depend only on their arguments, so a
+map gives the same numbers, bit for bit, on every backend. Workers pin BLAS/OpenMP (and so MuJoCo's
+rollout pools sized from them) to one thread when several share a machine.
+
+:func:`sweep` runs a grid of named cells and writes one JSON file per cell as it finishes, skipping
+cells already written, so an interrupted sweep resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from hlmdp.utils import progress, write_json
+
+__all__ = ["BACKENDS", "map", "sweep"]
+
+BACKENDS = ("serial", "process", "ray", "dask")
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "HLMDP_THREADS")
+
+
+def _pin_threads() -> None:
+    for var in _THREAD_VARS:
+        os.environ[var] = "1"
+
+
+def _check(backend: str, workers: int | None) -> None:
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be a positive int, got {workers!r}")
+
+
+def map(
+    fn: Callable[[Any], Any],
+    items: Iterable[Any],
+    *,
+    backend: str = "serial",
+    workers: int | None = None,
+    address: str | None = None,
+    quiet: bool | None = None,
+    desc: str | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
+) -> list[Any]:
+    """``[fn(x) for x in items]`` on a backend, results in input order.
+
+    Args:
+        fn: a pure, module-level function of one argument.
+        items: its arguments (plain data).
+        backend: one of :data:`BACKENDS`.
+        workers: worker count (default: all cores for ``process``; the cluster's for ray/dask).
+        address: ray/dask cluster address (``"ray://host:10001"``, ``"tcp://host:8786"``); None starts a local one.
+        quiet: silence the progress bar.
+        desc: progress-bar label.
+        on_result: called as ``on_result(index, result)`` in the parent as each result arrives.
+    """
+    _check(backend, workers)
+    items = list(items)
+    out: list[Any] = [None] * len(items)
+    bar = progress(total=len(items), desc=desc or getattr(fn, "__name__", "map"), quiet=quiet)
+
+    def done(i: int, r: Any) -> None:
+        out[i] = r
+        if on_result is not None:
+            on_result(i, r)
+        bar.update(1)
+
+    try:
+        if backend == "serial" or not items:
+            for i, x in enumerate(items):
+                done(i, fn(x))
+        elif backend == "process":
+            with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_pin_threads) as ex:
+                futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
+                for f in as_completed(futs):
+                    done(futs[f], f.result())
+        elif backend == "ray":
+            _map_ray(fn, items, workers, address, done)
+        else:
+            _map_dask(fn, items, workers, address, done)
+    finally:
+        bar.close()
+    return out
+
+
+def _map_ray(fn, items, workers, address, done) -> None:
+    try:
+        import ray
+    except ImportError as err:
+        raise ImportError("the ray backend needs ray: pip install 'hlmdp[ray]'") from err
+    started = False
+    if not ray.is_initialized():
+        kw = {"address": address} if address else {"num_cpus": workers or os.cpu_count()}
+        ray.init(
+            include_dashboard=False,
+            log_to_driver=False,
+            runtime_env={"env_vars": dict.fromkeys(_THREAD_VARS, "1")},
+            **kw,
+        )
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(fn)
+        refs = {remote.remote(x): i for i, x in enumerate(items)}
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            done(refs[ready[0]], ray.get(ready[0]))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _map_dask(fn, items, workers, address, done) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
+    except ImportError as err:
+        raise ImportError("the dask backend needs dask.distributed: pip install 'hlmdp[dask]'") from err
+    cluster = None
+    if address:
+        client = Client(address)
+    else:
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count(), threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        client = Client(cluster)
+    try:
+        client.run(_pin_threads)
+        futs = client.map(fn, items, pure=False)
+        index = {f.key: i for i, f in enumerate(futs)}
+        for f in dask_completed(futs):
+            done(index[f.key], f.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_cell(args: tuple[Callable[[dict], Any], dict]) -> Any:
+    fn, config = args
+    return fn(config)
+
+
+def sweep(
+    fn: Callable[[dict], Any],
+    cells: Mapping[str, dict],
+    out: str | os.PathLike,
+    *,
+    backend: str = "serial",
+    workers: int | None = None,
+    address: str | None = None,
+    quiet: bool | None = None,
+) -> dict[str, Any]:
+    """Run ``fn(config)`` for every named cell, writing ``out/<name>.json`` as each finishes.
+
+    Cells whose JSON already exists (a finished cell: files are written atomically) are skipped and
+    loaded, so re-running an interrupted sweep resumes it. Returns ``{name: result}`` for all cells.
+    """
+    _check(backend, workers)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in cells:
+        if not name or "/" in name or name.startswith("."):
+            raise ValueError(f"cell name {name!r} must be a plain file name")
+    results: dict[str, Any] = {}
+    todo = []
+    for name in cells:
+        path = out / f"{name}.json"
+        if path.exists():
+            try:
+                results[name] = json.loads(path.read_text())["result"]
+                continue
+            except (json.JSONDecodeError, KeyError):
+                pass  # unreadable: run it again
+        todo.append(name)
+
+    def save(i: int, r: Any) -> None:
+        name = todo[i]
+        write_json(out / f"{name}.json", {"cell": name, "config": cells[name], "result": r})
+        results[name] = r
+
+    map(
+        _run_cell,
+        [(fn, dict(cells[n])) for n in todo],
+        backend=backend,
+        workers=workers,
+        address=address,
+        quiet=quiet,
+        desc="sweep",
+        on_result=save,
+    )
+    return {n: results[n] for n in cells}

@@ -1,0 +1,100 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from hlmdp import parallel
+from hlmdp.domains import four_rooms
+
+
+def work(config):
+    """A pure cell: seeded noise plus an exact solve."""
+    rng = np.random.default_rng(config["seed"])
+    lm = four_rooms()
+    z = lm.solve(lm.goal(rng.choice(lm.n_interior, size=2, replace=False)))
+    return {"noise": rng.standard_normal(3).tolist(), "z_sum": float(z[: lm.n_interior].sum())}
+
+
+def test_serial_and_process_identical():
+    cells = [{"seed": s} for s in range(6)]
+    a = parallel.map(work, cells, backend="serial", quiet=True)
+    b = parallel.map(work, cells, backend="process", workers=2, quiet=True)
+    assert a == b  # bit for bit: floats compare exactly
+    assert a[0] != a[1]
+
+
+@pytest.mark.parametrize("backend", ["ray", "dask"])
+def test_optional_backends_identical(backend):
+    pytest.importorskip(
+        "ray" if backend == "ray" else "dask.distributed", reason=f"{backend} extra not installed"
+    )
+    cells = [{"seed": s} for s in range(4)]
+    assert parallel.map(work, cells, backend=backend, workers=2, quiet=True) == parallel.map(
+        work, cells, quiet=True
+    )
+
+
+def test_bad_backend_and_workers():
+    with pytest.raises(ValueError, match="unknown backend 'spark'"):
+        parallel.map(work, [], backend="spark")
+    with pytest.raises(ValueError, match="workers must be a positive int"):
+        parallel.map(work, [], backend="process", workers=0)
+    with pytest.raises(ValueError, match="plain file name"):
+        parallel.sweep(work, {"a/b": {}}, "unused")
+
+
+SCRIPT = textwrap.dedent(
+    """
+    import sys, time, pathlib
+    from hlmdp import parallel
+
+    calls = pathlib.Path(sys.argv[2])
+
+    def slow(config):
+        (calls / f"{config['i']}-{time.time_ns()}").touch()
+        time.sleep(config["sleep"])
+        return config["i"] * 10
+
+    if __name__ == "__main__":
+        cells = {f"c{i}": {"i": i, "sleep": 0.3} for i in range(8)}
+        res = parallel.sweep(slow, cells, sys.argv[1], quiet=True)
+        print(sorted(res.values()))
+    """
+)
+
+
+def test_sweep_resumes_after_kill(tmp_path):
+    script = tmp_path / "sweep_script.py"
+    script.write_text(SCRIPT)
+    out, calls = tmp_path / "out", tmp_path / "calls"
+    calls.mkdir()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    p = subprocess.Popen([sys.executable, str(script), str(out), str(calls)], env=env)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list(out.glob("*.json"))) < 3:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    finished = {f.stem for f in out.glob("*.json")}
+    assert 3 <= len(finished) < 8
+    for f in out.glob("*.json"):  # every result file is whole (temp files are renamed into place)
+        json.loads(f.read_text())
+    before = len(list(calls.iterdir()))
+    r = subprocess.run(
+        [sys.executable, str(script), str(out), str(calls)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert r.stdout.strip() == str([i * 10 for i in range(8)])
+    new_calls = len(list(calls.iterdir())) - before
+    assert new_calls == 8 - len(finished)  # finished cells were skipped
+    rec = json.loads((out / "c0.json").read_text())
+    assert rec["result"] == 0 and rec["config"]["i"] == 0
