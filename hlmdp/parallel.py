@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -104,13 +105,13 @@ def _map_ray(fn, items, workers, address, done) -> None:
         raise ImportError("the ray backend needs ray: pip install 'hlmdp[ray]'") from err
     started = False
     if not ray.is_initialized():
-        kw = {"address": address} if address else {"num_cpus": workers or os.cpu_count()}
-        ray.init(
-            include_dashboard=False,
-            log_to_driver=False,
-            runtime_env={"env_vars": dict.fromkeys(_THREAD_VARS, "1")},
-            **kw,
-        )
+        env = dict.fromkeys(_THREAD_VARS, "1")
+        if address:
+            kw = {"address": address}
+        else:  # a local cluster on loopback; its workers see the driver's import path
+            kw = {"num_cpus": workers or os.cpu_count(), "_node_ip_address": "127.0.0.1"}
+            env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        ray.init(include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": env}, **kw)
         started = True
     try:
         remote = ray.remote(num_cpus=1)(fn)
