@@ -55,6 +55,9 @@ def _experiment(args: argparse.Namespace) -> int:
             seeds=args.seeds,
             overrides=overrides or None,
             quiet=args.quiet,
+            backend=args.backend,
+            workers=args.workers,
+            address=args.address,
         )
         print(f"{i}: {rec['seconds']:.1f} s -> {args.out}/{i}.json")
     return 0
@@ -74,6 +77,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (JSON value)")
     e.add_argument("--dir", default=None, help="experiments folder (default: the repo's experiments/)")
     e.add_argument("--quiet", action="store_true", default=None, help="no progress bars")
+    e.add_argument(
+        "--backend", default="serial", choices=("serial", "process", "ray", "dask"), help="where seeds run"
+    )
+    e.add_argument("--workers", type=int, default=None, help="worker count for process/ray/dask")
+    e.add_argument("--address", default=None, help="ray/dask cluster address (default: start a local one)")
     e.set_defaults(func=_experiment)
     for name, (modname, help_) in _PLUGINS.items():
         sp = sub.add_parser(name, help=help_)

@@ -33,6 +33,9 @@ class Experiment:
         id: CLI id (``fig4_3``).
         title: one line describing what it shows.
         run: ``run(config, seeds, *, quiet) -> dict`` of JSON-able results.
+        run_seed, combine: the per-seed form, which backends can parallelise and sweeps can resume:
+            ``run_seed(config, seed, *, quiet) -> dict`` (a pure, module-level function) and
+            ``combine(config, per_seed) -> dict``. Used instead of ``run`` when given.
         plot: ``plot(record) -> matplotlib.figure.Figure`` drawn from the full record (or None).
         config: full-size settings (plain data); ``config["seeds"]`` is the default number of seeds.
         quick: overrides applied by ``--quick`` (must finish in well under a minute).
@@ -41,11 +44,17 @@ class Experiment:
 
     id: str
     title: str
-    run: Callable[..., dict]
+    run: Callable[..., dict] | None = None
     plot: Callable[[dict], Any] | None = None
     config: dict = field(default_factory=dict)
     quick: dict = field(default_factory=dict)
     thesis: str = ""
+    run_seed: Callable[..., dict] | None = None
+    combine: Callable[[dict, list[dict]], dict] | None = None
+
+    def __post_init__(self) -> None:
+        if self.run is None and (self.run_seed is None or self.combine is None):
+            raise ValueError(f"experiment {self.id!r} needs run, or run_seed together with combine")
 
 
 def experiments_dir() -> Path:
@@ -64,6 +73,12 @@ def find_experiments(directory: str | os.PathLike | None = None) -> dict[str, Ex
         raise ValueError(f"experiments folder {d} not found; set HLMDP_EXPERIMENTS or run from the repo root")
     root = str(d.resolve().parent)
     if root not in sys.path:
+        sys.path.insert(0, root)
+    pkg = sys.modules.get(d.name)
+    if pkg is not None and str(d.resolve()) not in [str(Path(p).resolve()) for p in getattr(pkg, "__path__", [])]:
+        for name in [m for m in sys.modules if m == d.name or m.startswith(d.name + ".")]:
+            del sys.modules[name]  # a same-named experiments package from another folder
+        sys.path.remove(root)
         sys.path.insert(0, root)
     found: dict[str, Experiment] = {}
     for f in sorted(d.glob("*.py")):
@@ -86,6 +101,9 @@ def run_experiment(
     seeds: int | list[int] | None = None,
     overrides: dict | None = None,
     quiet: bool | None = None,
+    backend: str = "serial",
+    workers: int | None = None,
+    address: str | None = None,
 ) -> dict:
     """Run ``exp`` and write ``out/<id>.json`` (and ``out/<id>.png`` when it has a plot), atomically.
 
@@ -96,6 +114,8 @@ def run_experiment(
         seeds: number of seeds (seeds ``0..n-1``) or an explicit list; default ``config["seeds"]`` (or 1).
         overrides: further config overrides (``--set key=value``).
         quiet: silence progress bars (default: quiet under ``CI=true``).
+        backend, workers, address: where per-seed experiments run (:func:`hlmdp.parallel.map`); each
+            seed's result is kept in ``out/.cells/<id>/`` so an interrupted run resumes.
 
     Returns:
         The record written to JSON: ``id``, ``title``, ``thesis``, ``quick``, ``seeds``, ``config``,
@@ -118,7 +138,12 @@ def run_experiment(
     quiet = quiet_default() if quiet is None else quiet
     started = datetime.now(UTC).isoformat(timespec="seconds")
     t0 = time.perf_counter()
-    results = exp.run(config, seed_list, quiet=quiet)
+    if exp.run_seed is not None:
+        results = _run_per_seed(exp, config, seed_list, Path(out), quiet, backend, workers, address)
+    elif backend != "serial":
+        raise ValueError(f"{exp.id} has no per-seed form (run_seed + combine); run it with backend='serial'")
+    else:
+        results = exp.run(config, seed_list, quiet=quiet)
     record = {
         "id": exp.id,
         "title": exp.title,
@@ -144,3 +169,37 @@ def run_experiment(
             fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
         plt.close(fig)
     return record
+
+
+def _seed_cell(args: tuple) -> dict:
+    run_seed, config, seed, quiet = args
+    return run_seed(config, seed, quiet=quiet)
+
+
+def _run_per_seed(exp, config, seeds, out: Path, quiet, backend, workers, address) -> dict:
+    import hashlib
+    import json
+
+    from hlmdp import parallel
+
+    # Cells are keyed by the settings too, so a changed config never reuses stale per-seed results.
+    key = hashlib.sha256(
+        json.dumps({k: v for k, v in config.items() if k != "seeds"}, sort_keys=True, default=str).encode()
+    ).hexdigest()[:12]
+    cell_dir = out / ".cells" / exp.id / key
+    cells = {f"seed{s}": {"seed": s} for s in seeds}
+    fn = _SeedRunner(exp.run_seed, config, quiet)
+    per = parallel.sweep(fn, cells, cell_dir, backend=backend, workers=workers, address=address, quiet=quiet)
+    return exp.combine(config, [per[f"seed{s}"] for s in seeds])
+
+
+class _SeedRunner:
+    """Picklable ``cell -> run_seed(config, cell["seed"])`` for the sweep."""
+
+    def __init__(self, run_seed, config, quiet):
+        self.run_seed, self.config, self.quiet = run_seed, config, quiet
+
+    def __call__(self, cell: dict) -> dict:
+        from hlmdp.utils import to_jsonable
+
+        return to_jsonable(self.run_seed(self.config, cell["seed"], quiet=self.quiet))
