@@ -75,7 +75,9 @@ def find_experiments(directory: str | os.PathLike | None = None) -> dict[str, Ex
     if root not in sys.path:
         sys.path.insert(0, root)
     pkg = sys.modules.get(d.name)
-    if pkg is not None and str(d.resolve()) not in [str(Path(p).resolve()) for p in getattr(pkg, "__path__", [])]:
+    if pkg is not None and str(d.resolve()) not in [
+        str(Path(p).resolve()) for p in getattr(pkg, "__path__", [])
+    ]:
         for name in [m for m in sys.modules if m == d.name or m.startswith(d.name + ".")]:
             del sys.modules[name]  # a same-named experiments package from another folder
         sys.path.remove(root)

@@ -1,0 +1,154 @@
+"""Evaluation harness: run a policy for N episodes over seeds in a gymnasium environment.
+
+A *policy* is any object with ``reset(seed=None)`` and ``act(obs) -> action`` (see :mod:`hlmdp.policies`).
+For every seed the environment and the policy are seeded with that seed (episode ``e`` of seed ``s``
+resets the env with seed ``s * 100_003 + e``), so the same seeds give the same numbers. Success is
+``info["success"]`` when the env reports it (hlmdp envs, the dm_control adapter), else ``terminated``.
+
+Reported per metric (``success``, ``return``, ``steps``): the mean over all episodes, the per-seed means,
+and their standard deviation across seeds (the spread over seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from hlmdp.utils import progress, write_json
+
+__all__ = ["add_arguments", "evaluate", "main"]
+
+METRICS = ("success", "return", "steps")
+
+
+def _make_env(env: Any, env_kwargs: dict | None):
+    import gymnasium as gym
+
+    if isinstance(env, str):
+        import hlmdp.envs  # noqa: F401 - registers the hlmdp/... ids
+
+        return gym.make(env, **(env_kwargs or {})), True
+    if isinstance(env, gym.Env):
+        return env, False
+    raise TypeError(f"env must be an environment id or a gymnasium.Env, got {type(env).__name__}")
+
+
+def evaluate(
+    env: Any,
+    policy: Any,
+    *,
+    episodes: int = 10,
+    seeds: int | list[int] = 3,
+    options: dict | None = None,
+    env_kwargs: dict | None = None,
+    max_steps: int | None = None,
+    quiet: bool | None = None,
+) -> dict:
+    """Run ``policy`` in ``env`` and summarise success, return and steps with their spread over seeds.
+
+    Args:
+        env: a registered id (``"hlmdp/FourRooms-v0"``) or a ``gymnasium.Env``.
+        policy: an object with ``reset(seed=None)`` and ``act(obs)``, or a callable ``policy(env) -> such
+            an object`` (built once per seed after the env exists, e.g. ``LMDPPolicy.for_env``).
+        episodes: episodes per seed.
+        seeds: number of seeds (``0..n-1``) or an explicit list.
+        options: passed to every ``env.reset`` (the task, e.g. goal cells).
+        env_kwargs: passed to ``gymnasium.make``.
+        max_steps: an extra cap on steps per episode (the env's own truncation applies too).
+        quiet: silence the progress bar.
+
+    Returns:
+        ``{"success": {...}, "return": {...}, "steps": {...}, "episodes", "seeds"}`` where each metric holds
+        ``mean`` (over all episodes), ``sd_over_seeds``, ``per_seed`` and ``per_episode`` (seeds x episodes).
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be a positive int, got {episodes!r}")
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list:
+        raise ValueError("at least one seed is needed")
+    env, owned = _make_env(env, env_kwargs)
+    table = {m: np.zeros((len(seed_list), episodes)) for m in METRICS}
+    bar = progress(total=len(seed_list) * episodes, desc="evaluate", quiet=quiet)
+    try:
+        for i, seed in enumerate(seed_list):
+            pol = policy(env) if _is_factory(policy) else policy
+            pol.reset(seed=seed)
+            env.action_space.seed(seed)
+            for e in range(episodes):
+                obs, info = env.reset(seed=seed * 100_003 + e, options=options)
+                total, steps, success = 0.0, 0, False
+                while True:
+                    obs, reward, terminated, truncated, info = env.step(pol.act(obs))
+                    total += float(reward)
+                    steps += 1
+                    if terminated or truncated or (max_steps is not None and steps >= max_steps):
+                        success = bool(info.get("success", terminated))
+                        break
+                table["success"][i, e], table["return"][i, e], table["steps"][i, e] = success, total, steps
+                bar.update(1)
+    finally:
+        bar.close()
+        if owned:
+            env.close()
+    out: dict[str, Any] = {"episodes": episodes, "seeds": seed_list}
+    for m, v in table.items():
+        per_seed = v.mean(axis=1)
+        out[m] = {
+            "mean": float(v.mean()),
+            "sd_over_seeds": float(per_seed.std(ddof=1)) if len(seed_list) > 1 else 0.0,
+            "per_seed": per_seed,
+            "per_episode": v,
+        }
+    return out
+
+
+def _is_factory(policy: Any) -> bool:
+    return callable(policy) and not hasattr(policy, "act")
+
+
+def format_table(name: str, result: dict) -> str:
+    """A one-row-per-metric text table."""
+    lines = [
+        f"{name}: {len(result['seeds'])} seeds x {result['episodes']} episodes",
+        f"{'metric':<8} {'mean':>10} {'sd(seeds)':>10}",
+    ]
+    for m in METRICS:
+        lines.append(f"{m:<8} {result[m]['mean']:>10.3f} {result[m]['sd_over_seeds']:>10.3f}")
+    return "\n".join(lines)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("env_id", help="a registered environment id, e.g. hlmdp/FourRooms-v0")
+    p.add_argument("--policy", default="lmdp", choices=("lmdp", "qlearning", "random"))
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--train-episodes", type=int, default=1000, help="Q-learning training episodes per seed")
+    p.add_argument("--json", default=None, help="write the result as JSON here")
+    p.add_argument("--quiet", action="store_true", default=None)
+
+
+def _policy_factory(name: str, env_id: str, train_episodes: int) -> Callable[[Any], Any]:
+    from hlmdp import policies
+
+    if name == "random":
+        return lambda env: policies.RandomPolicy(env.action_space)
+    if name == "qlearning":
+        return lambda env: policies.QLearningPolicy.train(env, episodes=train_episodes)
+    return lambda env: policies.LMDPPolicy.for_env(env_id)
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        factory = _policy_factory(args.policy, args.env_id, args.train_episodes)
+        result = evaluate(args.env_id, factory, episodes=args.episodes, seeds=args.seeds, quiet=args.quiet)
+    except (ValueError, TypeError) as err:
+        print(f"hlmdp evaluate: {err}", file=sys.stderr)
+        return 2
+    print(format_table(f"{args.policy} on {args.env_id}", result))
+    if args.json:
+        write_json(args.json, {"env_id": args.env_id, "policy": args.policy, **result})
+    return 0

@@ -1,0 +1,62 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from hlmdp.evaluate import evaluate, format_table
+from hlmdp.policies import QLearningPolicy, RandomPolicy
+
+
+class Line(gym.Env):
+    """A 1-D line of n cells: action 1 moves right, 0 left; the right end is the goal."""
+
+    metadata = {"render_modes": [], "render_fps": 4}
+
+    def __init__(self, n=6, limit=50):
+        self.n, self.limit = n, limit
+        self.observation_space = spaces.Discrete(n)
+        self.action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.s, self.t = int(self.np_random.integers(self.n - 1)), 0
+        return self.s, {}
+
+    def step(self, a):
+        self.s = int(np.clip(self.s + (1 if a == 1 else -1), 0, self.n - 1))
+        self.t += 1
+        done = self.s == self.n - 1
+        return self.s, -1.0, done, self.t >= self.limit and not done, {"success": done}
+
+
+def test_evaluate_random_is_deterministic_and_has_spread():
+    env = Line()
+    a = evaluate(env, RandomPolicy(env.action_space), episodes=5, seeds=3, quiet=True)
+    b = evaluate(env, RandomPolicy(env.action_space), episodes=5, seeds=3, quiet=True)
+    assert a["steps"]["per_episode"].tolist() == b["steps"]["per_episode"].tolist()
+    assert a["steps"]["per_episode"].shape == (3, 5)
+    assert a["return"]["mean"] == pytest.approx(-a["steps"]["mean"])
+    assert 0 <= a["success"]["mean"] <= 1
+    assert "success" in format_table("random", a)
+
+
+def test_qlearning_beats_random_through_env_api():
+    env = Line()
+    q = QLearningPolicy.train(env, episodes=200, seed=0)
+    res = evaluate(env, q, episodes=10, seeds=2, quiet=True)
+    rnd = evaluate(env, RandomPolicy(env.action_space), episodes=10, seeds=2, quiet=True)
+    assert res["success"]["mean"] == 1.0
+    assert res["steps"]["mean"] <= 5.0  # at most n - 1 moves from any start
+    assert rnd["steps"]["mean"] > res["steps"]["mean"]
+    assert q.curve[:10].mean() > q.curve[-10:].mean()
+
+
+def test_bad_arguments():
+    env = Line()
+    with pytest.raises(ValueError, match="episodes must be a positive int"):
+        evaluate(env, RandomPolicy(env.action_space), episodes=0)
+    with pytest.raises(TypeError, match="env must be an environment id"):
+        evaluate(42, RandomPolicy(env.action_space))
+    box = gym.make("Pendulum-v1")
+    with pytest.raises(TypeError, match="Discrete observation"):
+        QLearningPolicy.train(box, episodes=1)
