@@ -1,0 +1,120 @@
+"""A thin gymnasium adapter for dm_control suite tasks, so hlmdp controllers face tasks nobody here wrote.
+
+``DMControlEnv("reacher", "easy")`` wraps ``dm_control.suite.load``. dm_control's own reward decides
+success: an episode *terminates with success* on the first step whose reward reaches
+``success_reward`` (default 1.0 - 1e-6; reacher's reward is 1 exactly when the fingertip is inside the
+target, point_mass's when the mass is within the target radius), and is truncated at the suite's time limit.
+
+Observation layouts:
+
+* ``obs_layout="flat"``: dm_control's observation dict flattened in its key order.
+* ``obs_layout="hlmdp"``: the layout of hlmdp's own MuJoCo envs, so one policy runs on both:
+  ``[qpos(n), qvel(n)]`` for point_mass, ``[qpos(n), qvel(n), target_xy(2)]`` for reacher
+  (``target_xy`` the target centre in world metres, read from ``geom_xpos``).
+
+Rendering goes through ``mujoco.Renderer`` on the task's model (dm_control's own OSMesa contexts print
+exceptions at interpreter exit), and :meth:`close` frees the renderer and the physics.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+__all__ = ["DMControlEnv"]
+
+_LAYOUTS = ("flat", "hlmdp")
+
+
+class DMControlEnv(gym.Env):
+    """gymnasium view of a dm_control suite task (Box actions in the actuator range)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        domain: str = "reacher",
+        task: str = "easy",
+        *,
+        obs_layout: str = "hlmdp",
+        success_reward: float = 1.0 - 1e-6,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+    ) -> None:
+        from dm_control import suite
+
+        if (domain, task) not in suite.ALL_TASKS:
+            raise ValueError(f"unknown dm_control task {domain}-{task}; e.g. reacher-easy, point_mass-easy")
+        if obs_layout not in _LAYOUTS:
+            raise ValueError(f"obs_layout must be one of {_LAYOUTS}, got {obs_layout!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if obs_layout == "hlmdp" and domain not in ("reacher", "point_mass"):
+            raise ValueError("obs_layout='hlmdp' is defined for reacher and point_mass only; use 'flat'")
+        self.domain, self.task, self.obs_layout = domain, task, obs_layout
+        self.success_reward = float(success_reward)
+        self.render_mode, self.width, self.height = render_mode, width, height
+        self._suite = suite
+        self._env = suite.load(domain, task, task_kwargs={"random": 0})
+        self._renderer = None
+        spec = self._env.action_spec()
+        self.action_space = spaces.Box(
+            spec.minimum.astype(np.float32), spec.maximum.astype(np.float32), dtype=np.float32
+        )
+        ts = self._env.reset()
+        n = self._obs(ts).shape[0]
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}
+
+    @property
+    def physics(self):
+        return self._env.physics
+
+    def _obs(self, ts) -> np.ndarray:
+        if self.obs_layout == "flat":
+            return np.concatenate([np.ravel(v) for v in ts.observation.values()]).astype(np.float64)
+        d = self.physics.data
+        parts = [np.array(d.qpos, dtype=np.float64), np.array(d.qvel, dtype=np.float64)]
+        if self.domain == "reacher":
+            parts.append(np.array(self.physics.named.data.geom_xpos["target", :2], dtype=np.float64))
+        return np.concatenate(parts)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None or self._env is None:
+            # a fresh task RNG: dm_control draws the initial state and the target from it
+            self.close()
+            random = None if seed is None else int(seed)
+            self._env = self._suite.load(self.domain, self.task, task_kwargs={"random": random})
+        ts = self._env.reset()
+        return self._obs(ts), {"success": False}
+
+    def step(self, action: Any):
+        action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        ts = self._env.step(action)
+        reward = float(ts.reward or 0.0)
+        success = reward >= self.success_reward
+        truncated = bool(ts.last()) and not success
+        return self._obs(ts), reward, success, truncated, {"success": success}
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.physics.model.ptr, self.height, self.width)
+        self._renderer.update_scene(self.physics.data.ptr, camera=0)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if getattr(self, "_env", None) is not None:
+            self._env.physics.free()
+            self._env = None
