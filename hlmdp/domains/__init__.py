@@ -9,13 +9,20 @@ from collections.abc import Callable
 
 from hlmdp.domains._build import grid_lmdp, grid_passive, parse_layout, with_shadow_boundaries
 from hlmdp.domains.chains import THESIS_DRIFT, corridor, ring
+from hlmdp.domains.city import city, city_mdp
 from hlmdp.domains.grids import FOUR_ROOMS_CORNERS, FOUR_ROOMS_DOORWAYS, four_rooms, four_rooms_layout, grid
+from hlmdp.domains.rooms import hairpin, hairpin_layout, nested_rooms, nested_rooms_layout
+from hlmdp.domains.taxi import TAXI_ACTIONS, TAXI_STATIONS, taxi, taxi_mdp, taxi_state
 from hlmdp.lmdp import LMDP
 
 DOMAINS: dict[str, Callable[..., LMDP]] = {
     "four_rooms": four_rooms,
     "ring": ring,
     "corridor": corridor,
+    "nested_rooms": nested_rooms,
+    "hairpin": hairpin,
+    "taxi": taxi,
+    "city": city,
 }
 
 
@@ -38,16 +45,27 @@ __all__ = [
     "DOMAINS",
     "FOUR_ROOMS_CORNERS",
     "FOUR_ROOMS_DOORWAYS",
+    "TAXI_ACTIONS",
+    "TAXI_STATIONS",
     "THESIS_DRIFT",
+    "city",
+    "city_mdp",
     "corridor",
     "four_rooms",
     "four_rooms_layout",
     "grid",
     "grid_lmdp",
     "grid_passive",
+    "hairpin",
+    "hairpin_layout",
     "make",
+    "nested_rooms",
+    "nested_rooms_layout",
     "parse_layout",
     "register",
     "ring",
+    "taxi",
+    "taxi_mdp",
+    "taxi_state",
     "with_shadow_boundaries",
 ]
