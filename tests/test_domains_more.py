@@ -208,3 +208,18 @@ def test_city_labels_and_single_openings():
     assert mdp.T[3][ia, ib] == 1.0  # right across the opening
     w = lm.cell_index([(0, 3)])[0]
     assert mdp.T[3][w, w] == 1.0  # (0,3) -> (0,4) is a thin wall
+
+
+def test_taxi_nmf_finds_pickup_and_four_dropoffs():
+    """Fig 5.1 (taxi, k = 5): each NMF factor of the task basis covers one passenger segment."""
+    from sklearn.decomposition import NMF
+
+    lm = taxi()
+    Z = lm.solve(np.eye(lm.n_boundary))[: lm.n_interior]
+    nmf = NMF(5, beta_loss="kullback-leibler", init="nndsvdar", random_state=0, max_iter=100, solver="mu")
+    W = nmf.fit_transform(Z)
+    assign = W.argmax(axis=1)
+    passenger = lm.meta["passenger"]
+    # a bijection between factors and the five segments (pick-up = in taxi, drop-off at R/G/Y/B)
+    segments = {tuple(np.unique(passenger[assign == f])) for f in range(5)}
+    assert segments == {(0,), (1,), (2,), (3,), (4,)}
