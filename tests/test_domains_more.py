@@ -223,3 +223,21 @@ def test_taxi_nmf_finds_pickup_and_four_dropoffs():
     # a bijection between factors and the five segments (pick-up = in taxi, drop-off at R/G/Y/B)
     segments = {tuple(np.unique(passenger[assign == f])) for f in range(5)}
     assert segments == {(0,), (1,), (2,), (3,), (4,)}
+
+
+@pytest.mark.parametrize("name", ["four_rooms", "ring", "nested_rooms", "hairpin", "taxi", "city"])
+def test_action_mdps_match_the_lmdps(name):
+    """Each domain's ActionMDP: same states, deterministic actions, uniform policy = LMDP's P_II."""
+    from hlmdp.domains import MDPS, make_mdp
+
+    assert name in MDPS
+    mdp, lm = make_mdp(name), make(name)
+    assert mdp.n_states == lm.n_interior
+    for Ta in mdp.T:
+        assert np.all(np.diff(Ta.indptr) == 1) and np.all(Ta.data == 1.0)
+    np.testing.assert_allclose((mdp.passive() / (1 + ALPHA)).toarray(), lm.P_II.toarray(), atol=1e-15)
+    np.testing.assert_allclose(mdp.reward, -0.1)
+    if lm.coords is not None:
+        np.testing.assert_array_equal(mdp.coords, lm.coords)
+    with pytest.raises(ValueError, match="unknown MDP domain"):
+        make_mdp("mars")

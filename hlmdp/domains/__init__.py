@@ -11,6 +11,7 @@ from hlmdp.domains._build import grid_lmdp, grid_passive, parse_layout, with_sha
 from hlmdp.domains.chains import THESIS_DRIFT, corridor, ring
 from hlmdp.domains.city import city, city_mdp
 from hlmdp.domains.grids import FOUR_ROOMS_CORNERS, FOUR_ROOMS_DOORWAYS, four_rooms, four_rooms_layout, grid
+from hlmdp.domains.mdps import MDPS, four_rooms_mdp, hairpin_mdp, make_mdp, nested_rooms_mdp, ring_mdp
 from hlmdp.domains.rooms import hairpin, hairpin_layout, nested_rooms, nested_rooms_layout
 from hlmdp.domains.taxi import TAXI_ACTIONS, TAXI_STATIONS, taxi, taxi_mdp, taxi_state
 from hlmdp.lmdp import LMDP
@@ -45,6 +46,7 @@ __all__ = [
     "DOMAINS",
     "FOUR_ROOMS_CORNERS",
     "FOUR_ROOMS_DOORWAYS",
+    "MDPS",
     "TAXI_ACTIONS",
     "TAXI_STATIONS",
     "THESIS_DRIFT",
@@ -53,17 +55,22 @@ __all__ = [
     "corridor",
     "four_rooms",
     "four_rooms_layout",
+    "four_rooms_mdp",
     "grid",
     "grid_lmdp",
     "grid_passive",
     "hairpin",
     "hairpin_layout",
+    "hairpin_mdp",
     "make",
+    "make_mdp",
     "nested_rooms",
     "nested_rooms_layout",
+    "nested_rooms_mdp",
     "parse_layout",
     "register",
     "ring",
+    "ring_mdp",
     "taxi",
     "taxi_mdp",
     "taxi_state",

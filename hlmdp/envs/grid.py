@@ -1,7 +1,7 @@
 """Action-based gymnasium environments on the thesis' discrete domains (grids, ring, taxi, city).
 
 One class, :class:`GridEnv`, serves every discrete domain. The agent acts in the domain's
-:class:`~hlmdp.mdp.ActionMDP` (``env.unwrapped.mdp``): observations are state indices (``Discrete(n)``;
+:class:`~hlmdp.mdp.ActionMDP` (``env.unwrapped.mdp``, from :data:`hlmdp.domains.MDPS`): observations are state indices (``Discrete(n)``;
 the same indices as the LMDP's interior states, ``env.unwrapped.coords[obs]`` is the cell), actions
 are the MDP's (``Discrete(A)``, names in ``env.unwrapped.mdp.actions``), every step gives the MDP's
 reward (``-0.1``). Entering a goal state ends the episode with ``terminated=True`` and
@@ -46,31 +46,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from hlmdp.domains import (
-    TAXI_STATIONS,
-    city,
-    city_mdp,
-    four_rooms,
-    four_rooms_layout,
-    hairpin,
-    nested_rooms,
-    ring,
-    taxi,
-    taxi_mdp,
-)
-from hlmdp.domains._build import COST
-from hlmdp.domains._moves import successor_mdp
+from hlmdp.domains import DOMAINS, MDPS, TAXI_STATIONS
 from hlmdp.lmdp import LMDP
-from hlmdp.mdp import ActionMDP, grid_mdp
+from hlmdp.mdp import ActionMDP
 
-__all__ = ["ENV_DOMAINS", "GridEnv", "ring_mdp"]
-
-
-def ring_mdp(n: int = 200, *, cost: float = COST) -> ActionMDP:
-    """Action-based ring: left, stay, right (deterministic, wrap-around); uniform policy = ``ring(n)``."""
-    i = np.arange(n)
-    targets = np.stack([(i - 1) % n, i, (i + 1) % n], axis=1)
-    return successor_mdp(targets, ("left", "stay", "right"), cost=cost, name="ring")
+__all__ = ["ENV_DOMAINS", "GridEnv"]
 
 
 @dataclass(frozen=True)
@@ -87,26 +67,12 @@ def _hairpin_end(env: GridEnv) -> dict:
 
 
 ENV_DOMAINS: dict[str, _Domain] = {
-    "four_rooms": _Domain(
-        four_rooms, lambda: grid_mdp(four_rooms_layout(), name="four_rooms"), {"goals": [(10, 10)]}, 100, 16
-    ),
-    "ring": _Domain(ring, ring_mdp, {"goals": [49]}, 500, 1),
-    "taxi": _Domain(taxi, taxi_mdp, {"destination": "G"}, 200, 24),
-    "nested_rooms": _Domain(
-        nested_rooms,
-        lambda: grid_mdp(nested_rooms().meta["free"], name="nested_rooms"),
-        {"goals": [(22, 22)]},
-        500,
-        10,
-    ),
-    "hairpin": _Domain(
-        hairpin,
-        lambda: grid_mdp(hairpin().meta["free"], name="hairpin"),
-        {"callable": _hairpin_end},
-        1000,
-        10,
-    ),
-    "city": _Domain(city, city_mdp, {"goals": [(23, 39)]}, 1000, 8),
+    "four_rooms": _Domain(DOMAINS["four_rooms"], MDPS["four_rooms"], {"goals": [(10, 10)]}, 100, 16),
+    "ring": _Domain(DOMAINS["ring"], MDPS["ring"], {"goals": [49]}, 500, 1),
+    "taxi": _Domain(DOMAINS["taxi"], MDPS["taxi"], {"destination": "G"}, 200, 24),
+    "nested_rooms": _Domain(DOMAINS["nested_rooms"], MDPS["nested_rooms"], {"goals": [(22, 22)]}, 500, 10),
+    "hairpin": _Domain(DOMAINS["hairpin"], MDPS["hairpin"], {"callable": _hairpin_end}, 1000, 10),
+    "city": _Domain(DOMAINS["city"], MDPS["city"], {"goals": [(23, 39)]}, 1000, 8),
 }
 
 _OPTION_KEYS = {"goals", "goal_states", "destination", "start", "start_state"}
