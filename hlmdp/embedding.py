@@ -8,7 +8,7 @@ in the LMDP costs exactly what action ``a`` costs in the MDP::
     c_s + lambda * KL(d_a || p) = l_a        for every action a,
 
 with ``lambda`` the temperature (the thesis' KL weight, Sec. 2.3; Todorov uses ``lambda = 1``). Writing
-``m = log p`` and ``x = m + (c_s / lambda) 1`` this is linear, ``D x = -(l / lambda + H)`` with ``D`` the
+``m = log p`` and ``x = m - (c_s / lambda) 1`` this is linear, ``D x = -(l / lambda + H)`` with ``D`` the
 ``(A, K)`` matrix of action distributions over the union ``K`` of their supports and ``H_a`` the entropy
 of ``d_a``. We take the least-squares, minimum-norm solution (``numpy.linalg.pinv``; exact when the
 system is consistent, e.g. deterministic actions with equal costs per successor), then normalise:

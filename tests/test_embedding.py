@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.sparse.csgraph import shortest_path
 
-from hlmdp.domains import FOUR_ROOMS_CORNERS, four_rooms, four_rooms_layout, taxi, taxi_mdp
+from hlmdp.domains import FOUR_ROOMS_CORNERS, four_rooms, four_rooms_layout, grid_lmdp, taxi, taxi_mdp
 from hlmdp.embedding import action_policy, action_probabilities, embed, embed_passive, max_temperature
 from hlmdp.mdp import ActionMDP, grid_mdp
 
@@ -171,3 +173,23 @@ def test_action_policy_errors():
         action_probabilities(mdp, np.ones(3), 0)
     with pytest.raises(ValueError, match="s must be an MDP state index"):
         action_probabilities(mdp, np.ones(104) / 104, 104)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(2, 7), st.integers(2, 7)),
+    density=st.floats(0.5, 1.0),
+)
+def test_round_trip_on_random_grids(seed, shape, density):
+    """Any controlled transition of a random grid LMDP maps to actions that reproduce it exactly."""
+    rng = np.random.default_rng(seed)
+    free = rng.random(shape) < density
+    free.flat[rng.integers(free.size)] = True
+    lm, mdp = grid_lmdp(free), grid_mdp(free)
+    z = np.concatenate([rng.uniform(0.1, 1.0, lm.n_interior), rng.uniform(0.0, 1.0, lm.n_boundary)])
+    U = lm.controlled(z).toarray()
+    pi = action_policy(mdp, U)
+    n = lm.n_interior
+    target = U[:n, :n] / U[:n, :n].sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(_forward(mdp, pi), target, atol=1e-12)
