@@ -5,8 +5,11 @@ Conventions (binding across the package): states are indexed interior first, the
 boundary vector ``q_B``; desirability ``z = exp(-v)`` with ``z_B = q_B``.
 """
 
+from hlmdp.envs import register_envs as _register_envs
 from hlmdp.lmdp import LMDP, check_lmdp
 
 __version__ = "0.1.0"
+
+_register_envs()  # gymnasium 1.x has no plugin loading: the hlmdp/... ids exist once hlmdp is imported
 
 __all__ = ["LMDP", "__version__", "check_lmdp"]

@@ -18,7 +18,7 @@ register_envs()
 
 def test_register_twice_is_harmless():
     spec = gym.spec("hlmdp/FourRooms-v0")
-    assert register_envs() == list(GRID_ENV_IDS)
+    assert set(GRID_ENV_IDS) <= set(register_envs())
     assert gym.spec("hlmdp/FourRooms-v0") is spec
     assert {"hlmdp/FourRooms-v0", "hlmdp/Ring-v0", "hlmdp/Taxi-v0"} <= set(gym.registry)
 

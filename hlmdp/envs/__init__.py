@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["GRID_ENV_IDS", "GridEnv", "register_envs"]
+__all__ = ["DMC_ENV_IDS", "GRID_ENV_IDS", "GridEnv", "register_envs"]
 
 # id -> kwargs of hlmdp.envs.grid:GridEnv
 GRID_ENV_IDS: dict[str, dict[str, Any]] = {
@@ -22,14 +22,29 @@ GRID_ENV_IDS: dict[str, dict[str, Any]] = {
 }
 
 
+# id -> kwargs of hlmdp.envs.dm_control_env:DMControlEnv (dm_control's own suite tasks, its reward decides success)
+DMC_ENV_IDS: dict[str, dict[str, Any]] = {
+    "hlmdp/DMC-reacher-easy-v0": {"domain": "reacher", "task": "easy"},
+    "hlmdp/DMC-point_mass-easy-v0": {"domain": "point_mass", "task": "easy"},
+}
+
+_ENTRY_POINTS = (
+    (GRID_ENV_IDS, "hlmdp.envs.grid:GridEnv"),
+    (DMC_ENV_IDS, "hlmdp.envs.dm_control_env:DMControlEnv"),
+)
+
+
 def register_envs() -> list[str]:
     """Register the hlmdp environment ids with gymnasium (idempotent); return the ids."""
     import gymnasium
 
-    for env_id, kwargs in GRID_ENV_IDS.items():
-        if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point="hlmdp.envs.grid:GridEnv", kwargs=dict(kwargs))
-    return list(GRID_ENV_IDS)
+    ids = []
+    for table, entry_point in _ENTRY_POINTS:
+        for env_id, kwargs in table.items():
+            if env_id not in gymnasium.registry:
+                gymnasium.register(id=env_id, entry_point=entry_point, kwargs=dict(kwargs))
+            ids.append(env_id)
+    return ids
 
 
 def __getattr__(name: str) -> Any:
