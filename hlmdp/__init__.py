@@ -5,8 +5,12 @@ Conventions (binding across the package): states are indexed interior first, the
 boundary vector ``q_B``; desirability ``z = exp(-v)`` with ``z_B = q_B``.
 """
 
-from hlmdp.envs import register_envs as _register_envs
-from hlmdp.lmdp import LMDP, check_lmdp
+from hlmdp.utils import ensure_gl_backend as _ensure_gl_backend
+
+_ensure_gl_backend()  # headless rendering by default (MUJOCO_GL=osmesa, or egl), before MuJoCo loads
+
+from hlmdp.envs import register_envs as _register_envs  # noqa: E402
+from hlmdp.lmdp import LMDP, check_lmdp  # noqa: E402
 
 __version__ = "0.1.0"
 

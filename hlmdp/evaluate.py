@@ -52,8 +52,8 @@ def evaluate(
 
     Args:
         env: a registered id (``"hlmdp/FourRooms-v0"``) or a ``gymnasium.Env``.
-        policy: an object with ``reset(seed=None)`` and ``act(obs)``, or a callable ``policy(env) -> such
-            an object`` (built once per seed after the env exists, e.g. ``LMDPPolicy.for_env``).
+        policy: an object with ``reset(seed=None)`` and ``act(obs)``, or a factory ``policy(env, seed) ->
+            such an object``, called once per seed (e.g. to train a Q-learner with that seed).
         episodes: episodes per seed.
         seeds: number of seeds (``0..n-1``) or an explicit list.
         options: passed to every ``env.reset`` (the task, e.g. goal cells).
@@ -75,7 +75,7 @@ def evaluate(
     bar = progress(total=len(seed_list) * episodes, desc="evaluate", quiet=quiet)
     try:
         for i, seed in enumerate(seed_list):
-            pol = policy(env) if _is_factory(policy) else policy
+            pol = policy(env, seed) if _is_factory(policy) else policy
             pol.reset(seed=seed)
             env.action_space.seed(seed)
             for e in range(episodes):
@@ -135,10 +135,10 @@ def _policy_factory(name: str, env_id: str, train_episodes: int) -> Callable[[An
     from hlmdp import policies
 
     if name == "random":
-        return lambda env: policies.RandomPolicy(env.action_space)
+        return lambda env, seed: policies.RandomPolicy(env.action_space)
     if name == "qlearning":
-        return lambda env: policies.QLearningPolicy.train(env, episodes=train_episodes)
-    return lambda env: policies.LMDPPolicy.for_env(env_id)
+        return lambda env, seed: policies.QLearningPolicy.train(env, episodes=train_episodes, seed=seed)
+    return lambda env, seed: policies.LMDPPolicy.for_env(env, seed=seed)
 
 
 def main(args: argparse.Namespace) -> int:

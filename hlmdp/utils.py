@@ -17,6 +17,7 @@ import numpy as np
 __all__ = [
     "as_generator",
     "atomic_path",
+    "ensure_gl_backend",
     "progress",
     "quiet_default",
     "smooth",
@@ -125,3 +126,17 @@ def smooth(x: Any, k: int = 10, axis: int = -1) -> np.ndarray:
     lo, hi = np.maximum(i - h, 0), np.minimum(i + h, n - 1) + 1
     out = (c[..., hi] - c[..., lo]) / (hi - lo)
     return np.moveaxis(out, -1, axis)
+
+
+def ensure_gl_backend() -> str:
+    """Choose a headless OpenGL backend for MuJoCo when the user has not: OSMesa, else EGL.
+
+    Sets ``MUJOCO_GL`` (and ``PYOPENGL_PLATFORM`` to match) only when unset, before anything imports
+    MuJoCo's or dm_control's renderers. Returns the backend in force.
+    """
+    import ctypes.util
+
+    if "MUJOCO_GL" not in os.environ:
+        os.environ["MUJOCO_GL"] = "osmesa" if ctypes.util.find_library("OSMesa") else "egl"
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+    return os.environ["MUJOCO_GL"]

@@ -60,3 +60,34 @@ def test_bad_arguments():
     box = gym.make("Pendulum-v1")
     with pytest.raises(TypeError, match="Discrete observation"):
         QLearningPolicy.train(box, episodes=1)
+
+
+def test_lmdp_policy_in_grid_env_matches_its_own_prediction():
+    import gymnasium as gym
+
+    import hlmdp  # noqa: F401 - registers the ids
+    from hlmdp.policies import LMDPPolicy
+
+    env = gym.make("hlmdp/FourRooms-v0")
+    options = {"goals": [(0, 0)]}
+    for model in ("thesis", "embedded"):
+        pol = LMDPPolicy.for_env("hlmdp/FourRooms-v0", model=model, options=options)
+        p_success, e_steps = pol.predicted_success(env.unwrapped.max_steps)
+        res = evaluate(env, pol, episodes=150, seeds=2, options=options, quiet=True)
+        n = 300
+        se = np.sqrt(max(p_success * (1 - p_success), 1e-4) / n)
+        assert abs(res["success"]["mean"] - p_success) < 4 * se + 1e-9, (
+            model,
+            res["success"]["mean"],
+            p_success,
+        )
+        sd_steps = res["steps"]["per_episode"].std()
+        assert abs(res["steps"]["mean"] - e_steps) < 4 * sd_steps / np.sqrt(n), (
+            model,
+            res["steps"]["mean"],
+            e_steps,
+        )
+    rnd = evaluate(env, RandomPolicy(env.action_space), episodes=50, seeds=2, options=options, quiet=True)
+    assert rnd["steps"]["mean"] > res["steps"]["mean"]
+    with pytest.raises(ValueError, match="model must be"):
+        LMDPPolicy.for_env("hlmdp/FourRooms-v0", model="magic")
