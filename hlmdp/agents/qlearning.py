@@ -1,0 +1,185 @@
+"""Batched tabular Q-learning on an action-based MDP: the baseline learner (SPEC section 3, Agents).
+
+``R`` independent epsilon-greedy runs on one :class:`~hlmdp.mdp.ActionMDP` advance together in numpy,
+with the same episode rules and learning-rate schedule as :class:`~hlmdp.agents.ZLearning`:
+
+* A task is a set of goal states. Entering a goal state ends the episode with success (the step into it
+  counts). The MDP has no other terminal states; an episode that does not reach a goal stops at
+  ``max_steps`` and counts ``max_steps``.
+* Each epoch every run starts at a uniformly random **non-goal** state (a goal state is terminal, so an
+  episode started on one would be empty; the LMDP agents start on any interior state because their goal
+  is the shadow boundary one step beyond).
+* Update on ``s, a -> r, s'``: ``Q[s, a] += alpha * (r + gamma * max_a' Q[s', a'] - Q[s, a])`` with the
+  bootstrap dropped when ``s'`` is a goal; ``alpha = alpha0 / (1 + decay * epoch)`` (Eqn A.5).
+* Action choice: with probability ``epsilon`` uniform, else greedy with ties broken uniformly at random
+  (with ``Q0 = 0`` and negative rewards the initial estimate is optimistic, which drives exploration).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hlmdp.agents.zlearning import Curves, draw, learning_rate, padded_rows
+from hlmdp.mdp import ActionMDP
+from hlmdp.utils import as_generator, progress
+
+__all__ = ["QLearning"]
+
+
+class QLearning:
+    """``runs`` independent tabular Q-learning runs on one action-based MDP, advanced together in numpy.
+
+    Args:
+        mdp: the :class:`~hlmdp.mdp.ActionMDP` (e.g. ``grid_mdp(four_rooms_layout())``).
+        runs: number of independent runs ``R``.
+        seed: ``int | Generator | None``; same seed, same curves.
+        epsilon: exploration probability of the epsilon-greedy policy, in ``[0, 1]``.
+        gamma: discount in ``(0, 1]`` (1: the first-exit problem, like the LMDP's).
+        alpha0, decay: learning-rate schedule of Eqn A.5.
+
+    Attributes:
+        Q: ``(runs, n_states, n_actions)`` action values.
+        epoch: ``(runs,)`` epochs since the current task started.
+        goals: ``(n_states,)`` bool mask of the current task's goal states (``None`` before a task is set).
+        agent_steps: total transitions taken so far (all runs).
+    """
+
+    def __init__(
+        self,
+        mdp: ActionMDP,
+        runs: int,
+        *,
+        seed: int | np.random.Generator | None = None,
+        epsilon: float = 0.1,
+        gamma: float = 1.0,
+        alpha0: float = 1.0,
+        decay: float = 0.05,
+    ) -> None:
+        if not isinstance(mdp, ActionMDP):
+            raise TypeError(f"mdp must be an hlmdp.mdp.ActionMDP, got {type(mdp).__name__}")
+        if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
+            raise ValueError(f"runs must be a positive int, got {runs!r}")
+        if not (np.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
+        if not (np.isfinite(gamma) and 0.0 < gamma <= 1.0):
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        if not (np.isfinite(alpha0) and 0.0 < alpha0 <= 1.0):
+            raise ValueError(f"alpha0 must be in (0, 1], got {alpha0}")
+        if not (np.isfinite(decay) and decay >= 0.0):
+            raise ValueError(f"decay must be >= 0, got {decay}")
+        self.mdp = mdp
+        self.runs = int(runs)
+        self.rng = as_generator(seed)
+        self.epsilon = float(epsilon)
+        self.gamma = float(gamma)
+        self.alpha0 = float(alpha0)
+        self.decay = float(decay)
+        n, A = mdp.n_states, mdp.n_actions
+        tables = [padded_rows(Ta) for Ta in mdp.T]
+        K = max(t[0].shape[1] for t in tables)
+        # (n, A, K) successor tables; shorter rows padded with probability 0.
+        self.nbr = np.zeros((n, A, K), dtype=np.int64)
+        self.prob = np.zeros((n, A, K))
+        for a, (nb, pr) in enumerate(tables):
+            self.nbr[:, a, :] = np.concatenate([nb, np.repeat(nb[:, -1:], K - nb.shape[1], axis=1)], axis=1)
+            self.prob[:, a, : pr.shape[1]] = pr
+        self.reward = np.array(mdp.reward, dtype=np.float64)
+        self.Q = np.zeros((self.runs, n, A))
+        self.epoch = np.zeros(self.runs, dtype=np.int64)
+        self.goals: np.ndarray | None = None
+        self.agent_steps = 0
+
+    def set_task(self, goals: Any, Q0: Any = None) -> None:
+        """Start a new task with goal states ``goals`` (indices); reset ``Q`` and the epoch counter.
+
+        Args:
+            goals: state indices whose entry ends the episode with success.
+            Q0: ``None`` -> zeros; ``(n_states, n_actions)`` shared, or ``(runs, n_states, n_actions)``.
+        """
+        n, A = self.mdp.n_states, self.mdp.n_actions
+        g = np.atleast_1d(np.asarray(goals))
+        if g.size == 0:
+            raise ValueError("goals is empty: give at least one goal state")
+        if not np.issubdtype(g.dtype, np.integer):
+            raise TypeError(f"goal states must be integer indices, got dtype {g.dtype}")
+        if np.any((g < 0) | (g >= n)):
+            bad = int(g[(g < 0) | (g >= n)][0])
+            raise ValueError(f"goal state {bad} is out of range: states are 0..{n - 1}")
+        mask = np.zeros(n, dtype=bool)
+        mask[g] = True
+        if mask.all():
+            raise ValueError("every state is a goal: no episode could start")
+        if Q0 is None:
+            Q = np.zeros((self.runs, n, A))
+        else:
+            Q0 = np.asarray(Q0, dtype=np.float64)
+            if Q0.shape == (n, A):
+                Q = np.tile(Q0, (self.runs, 1, 1))
+            elif Q0.shape == (self.runs, n, A):
+                Q = Q0.copy()
+            else:
+                raise ValueError(
+                    f"Q0 must have shape ({n}, {A}) or (runs={self.runs}, {n}, {A}), got {Q0.shape}"
+                )
+            if not np.all(np.isfinite(Q)):
+                raise ValueError("Q0 must be finite")
+        self.goals = mask
+        self._starts = np.flatnonzero(~mask)
+        self.Q = Q
+        self.epoch = np.zeros(self.runs, dtype=np.int64)
+
+    def greedy(self) -> np.ndarray:
+        """``(runs, n_states)`` greedy actions of the current estimates (first maximiser)."""
+        return np.argmax(self.Q, axis=2)
+
+    def train(self, epochs: int, max_steps: int, *, quiet: bool = True) -> Curves:
+        """Run ``epochs`` episodes per run; return the learning curves ``(runs, epochs)``."""
+        for name, v in (("epochs", epochs), ("max_steps", max_steps)):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
+        if self.goals is None:
+            raise ValueError("no task: call set_task(goals) before train()")
+        steps = np.empty((self.runs, epochs), dtype=np.int64)
+        success = np.zeros((self.runs, epochs), dtype=bool)
+        for e in progress(range(epochs), desc="Q-learning", quiet=quiet):
+            steps[:, e], success[:, e] = self._episode(int(max_steps))
+            self.epoch += 1
+        return Curves(steps, success)
+
+    def _episode(self, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        rng = self.rng
+        Q = self.Q
+        A = self.mdp.n_actions
+        steps = np.full(self.runs, max_steps, dtype=np.int64)
+        success = np.zeros(self.runs, dtype=bool)
+        idx = np.arange(self.runs)
+        s = self._starts[rng.integers(self._starts.size, size=self.runs)]
+        alpha_all = learning_rate(self.epoch, self.alpha0, self.decay)
+        for t in range(1, max_steps + 1):
+            m = idx.size
+            q = Q[idx, s]  # (m, A)
+            best = q >= q.max(axis=1, keepdims=True)
+            a_greedy = draw(best.astype(np.float64), rng.random(m))  # uniform among tied maximisers
+            explore = rng.random(m) < self.epsilon
+            a = np.where(explore, rng.integers(A, size=m), a_greedy)
+            k = draw(self.prob[s, a], rng.random(m))
+            s_next = self.nbr[s, a, k]
+            done = self.goals[s_next]
+            boot = np.where(done, 0.0, Q[idx, s_next].max(axis=1))
+            alpha = alpha_all[idx]
+            td = self.reward[s, a] + self.gamma * boot - q[np.arange(m), a]
+            Q[idx, s, a] += alpha * td
+            self.agent_steps += m
+            if done.any():
+                ended = idx[done]
+                steps[ended] = t
+                success[ended] = True
+                keep = ~done
+                idx, s = idx[keep], s_next[keep]
+                if idx.size == 0:
+                    break
+            else:
+                s = s_next
+        return steps, success

@@ -1,0 +1,362 @@
+"""Batched flat z-learning (Eqn 2.14, Alg. 1) on an LMDP: ``R`` independent runs advanced together in numpy.
+
+Conventions (SPEC section 2): states are interior first, ``P[s, s']`` row-stochastic, ``q = exp(r)``; the
+learned estimate is ``z[r, s]`` of shape ``(runs, n_states)``. Each epoch is one episode per run: it starts
+at a uniformly random interior state and ends on entering any boundary state or after ``max_steps``
+transitions. Entering a boundary with ``q_B = 0`` (a non-goal) counts as ``max_steps`` (appendix A.4).
+
+The update on a transition ``s -> s'`` (SPEC section 2: the thesis' Alg. 1 line 8 swaps alpha and 1-alpha):
+
+    z[s] <- (1 - a) z[s] + a * w * q_I[s] * z[s']
+
+with ``a = alpha0 / (1 + decay * epoch)`` (Eqn A.5) and ``w`` Todorov's importance weight
+``p(s'|s) / u(s'|s)`` when the next state was drawn from the controlled dynamics ``u ∝ p * z_sampling``
+(``weighted=True``, the default), or ``w = 1`` (the literal Alg. 1 update, ``weighted=False``, whose fixed
+point is *not* the optimal ``z``; see :func:`update_target`). On entering boundary ``b`` its true value
+``q_B[b]`` is revealed and stored, ``z[b] := q_B[b]``, before the update uses it.
+
+Runs within an epoch step in lockstep; a finished run leaves the active set (the arrays are compressed),
+so the cost is proportional to the agent-steps actually taken plus a small overhead per time step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from hlmdp.lmdp import LMDP
+from hlmdp.utils import as_generator
+
+__all__ = ["Curves", "ZLearning", "learning_rate", "padded_rows", "update_target"]
+
+SAMPLING = ("controlled", "passive")
+
+
+def learning_rate(epoch: Any, alpha0: float = 1.0, decay: float = 0.05) -> Any:
+    """Learning-rate schedule of Eqn A.5: ``alpha0 / (1 + decay * epoch)``.
+
+    Args:
+        epoch: epochs since the current task started (int or array, ``>= 0``).
+        alpha0: initial rate (``alpha0 = 1`` in the thesis).
+        decay: decay constant (``0.05`` in the thesis).
+
+    Returns:
+        The rate, a float for a scalar ``epoch``, else an array of ``epoch``'s shape.
+    """
+    e = np.asarray(epoch, dtype=np.float64)
+    if np.any(e < 0):
+        raise ValueError(f"epoch must be >= 0 (counted from the task start), got {epoch}")
+    out = alpha0 / (1.0 + decay * e)
+    return float(out) if out.ndim == 0 else out
+
+
+@dataclass
+class Curves:
+    """Learning curves of ``runs`` independent runs over ``epochs`` episodes.
+
+    Attributes:
+        steps: ``(runs, epochs)`` int, steps taken in each episode; entering a non-goal boundary counts as
+            ``max_steps`` (appendix A.4), as does running out of steps.
+        success: ``(runs, epochs)`` bool, the episode ended in a goal boundary (``q_B > 0``).
+    """
+
+    steps: np.ndarray
+    success: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.steps = np.asarray(self.steps)
+        self.success = np.asarray(self.success, dtype=bool)
+        if self.steps.ndim != 2 or self.steps.shape != self.success.shape:
+            raise ValueError(
+                f"steps and success must both be (runs, epochs), got {self.steps.shape} and {self.success.shape}"
+            )
+
+    @property
+    def runs(self) -> int:
+        return self.steps.shape[0]
+
+    @property
+    def epochs(self) -> int:
+        return self.steps.shape[1]
+
+    @classmethod
+    def concatenate(cls, parts: list[Curves]) -> Curves:
+        """Join curves of the same runs along the epoch axis (e.g. tasks presented one after another)."""
+        if not parts:
+            raise ValueError("nothing to concatenate: give at least one Curves")
+        return cls(
+            np.concatenate([c.steps for c in parts], axis=1),
+            np.concatenate([c.success for c in parts], axis=1),
+        )
+
+
+def padded_rows(P: sp.csr_matrix, rows: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Padded neighbour tables of the given CSR rows, built once for vectorised sampling.
+
+    Args:
+        P: ``(n, n)`` row-stochastic CSR.
+        rows: the rows to tabulate (default all).
+
+    Returns:
+        ``nbr`` ``(len(rows), K)`` int successor indices and ``prob`` ``(len(rows), K)`` their probabilities,
+        ``K`` the largest row support. Short rows are padded with their last successor at probability 0,
+        so a padded slot is never drawn and always indexes a valid state.
+    """
+    P = sp.csr_matrix(P)
+    rows = np.arange(P.shape[0]) if rows is None else np.asarray(rows)
+    sub = P[rows].tocsr()
+    sub.eliminate_zeros()
+    sub.sort_indices()
+    counts = np.diff(sub.indptr)
+    if np.any(counts == 0):
+        bad = int(rows[np.flatnonzero(counts == 0)[0]])
+        raise ValueError(f"row {bad} of P has no successor; every tabulated row needs one")
+    K = int(counts.max())
+    pos = np.arange(K)[None, :]
+    take = sub.indptr[:-1, None] + np.minimum(pos, counts[:, None] - 1)
+    nbr = sub.indices[take].astype(np.int64)
+    prob = np.where(pos < counts[:, None], sub.data[take], 0.0)
+    return nbr, prob
+
+
+def draw(weights: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
+    """Inverse-CDF draw of one column per row of non-negative ``weights`` ``(m, K)`` (rows need not sum to 1).
+
+    Returns ``(m,)`` column indices ``k`` with ``P(k) = weights[k] / sum(weights)``; ``uniforms`` in [0, 1).
+    """
+    c = np.cumsum(weights, axis=1)
+    u = uniforms * c[:, -1]
+    k = np.sum(c <= u[:, None], axis=1)
+    return np.minimum(k, weights.shape[1] - 1)
+
+
+def update_target(
+    prob: np.ndarray,
+    z_samp: np.ndarray,
+    z_next: np.ndarray,
+    q_s: np.ndarray,
+    k: np.ndarray,
+    *,
+    sampling: str = "controlled",
+    weighted: bool = True,
+) -> np.ndarray:
+    """The z-learning target ``w * q_s * z(s')`` for a batch of sampled transitions.
+
+    Args:
+        prob: ``(m, K)`` passive probabilities of each state's successors.
+        z_samp: ``(m, K)`` sampling desirability of those successors (the ``u ∝ p * z_samp`` that drew ``s'``).
+        z_next: ``(m,)`` learned ``z(s')`` of the drawn successor (boundary values already revealed).
+        q_s: ``(m,)`` ``q_I`` of the current states.
+        k: ``(m,)`` column of the drawn successor.
+        sampling: ``"controlled"`` or ``"passive"``.
+        weighted: apply Todorov's weight ``p(s'|s) / u(s'|s) = sum_k p_k z_samp_k / z_samp(s')``.
+
+    Returns:
+        ``(m,)`` targets. Rows whose successors all have ``z_samp = 0`` were drawn passively (weight 1).
+        With ``weighted`` the expectation over ``u`` equals ``q_s * sum_k p_k z(k)`` -- the Bellman backup --
+        so the true ``z`` is the fixed point; unweighted it is ``q_s * sum_k u_k z(k)``, biased to ``z``'s peaks.
+    """
+    target = q_s * z_next
+    if sampling == "controlled" and weighted:
+        norm = np.sum(prob * z_samp, axis=1)
+        zs = np.take_along_axis(z_samp, k[:, None], axis=1)[:, 0]
+        ok = (norm > 0) & (zs > 0)
+        w = np.ones_like(norm)
+        np.divide(norm, zs, out=w, where=ok)
+        target = target * w
+    return target
+
+
+class ZLearning:
+    """``runs`` independent z-learning runs on one LMDP, advanced together in numpy (flat agent, Eqn 2.14).
+
+    Args:
+        lm: the LMDP (its ``P`` and ``q_I``; the task comes from :meth:`set_task`, default ``lm.q_B`` when
+            it has a goal).
+        runs: number of independent runs ``R``.
+        seed: ``int | Generator | None``; one stream drives every draw, so the same seed gives the same curves.
+        sampling: ``"controlled"`` -- next state drawn from ``u ∝ p * z_sampling`` (the agent acts on its
+            estimate, Eqn 2.13); ``"passive"`` -- drawn from ``p``.
+        weighted: with controlled sampling, multiply the update by ``p(s'|s) / u(s'|s)`` (SPEC default);
+            ``False`` is the literal Alg. 1 update.
+        alpha0, decay: learning-rate schedule of Eqn A.5.
+
+    Attributes:
+        z: ``(runs, n_states)`` current estimates; interior learned, boundary as observed.
+        epoch: ``(runs,)`` epochs since the current task started (drives the learning rate).
+        q_B: ``(n_boundary,)`` the current task (``None`` before one is set).
+        agent_steps: total transitions taken so far (all runs).
+    """
+
+    def __init__(
+        self,
+        lm: LMDP,
+        runs: int,
+        *,
+        seed: int | np.random.Generator | None = None,
+        sampling: str = "controlled",
+        weighted: bool = True,
+        alpha0: float = 1.0,
+        decay: float = 0.05,
+    ) -> None:
+        if not isinstance(lm, LMDP):
+            raise TypeError(f"lm must be an hlmdp.LMDP, got {type(lm).__name__}")
+        if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
+            raise ValueError(f"runs must be a positive int, got {runs!r}")
+        if sampling not in SAMPLING:
+            raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
+        if not isinstance(weighted, bool | np.bool_):
+            raise TypeError(f"weighted must be a bool, got {type(weighted).__name__}")
+        if not (np.isfinite(alpha0) and 0.0 < alpha0 <= 1.0):
+            raise ValueError(f"alpha0 must be in (0, 1], got {alpha0}")
+        if not (np.isfinite(decay) and decay >= 0.0):
+            raise ValueError(f"decay must be >= 0, got {decay}")
+        self.lm = lm
+        self.runs = int(runs)
+        self.rng = as_generator(seed)
+        self.sampling = sampling
+        self.weighted = bool(weighted)
+        self.alpha0 = float(alpha0)
+        self.decay = float(decay)
+        self.n_interior = lm.n_interior
+        self.n_states = lm.n_states
+        self.nbr, self.prob = padded_rows(lm.P, np.arange(lm.n_interior))
+        self.q_I = np.array(lm.q_I)
+        self.z = np.ones((self.runs, self.n_states))
+        self.epoch = np.zeros(self.runs, dtype=np.int64)
+        self.q_B: np.ndarray | None = None
+        self._q_full: np.ndarray | None = None
+        self.agent_steps = 0
+        if np.any(lm.q_B > 0):
+            self.set_task(lm.q_B)
+
+    # ------------------------------------------------------------------------------------ tasks
+    def set_task(self, q_B: Any, z0: Any = None) -> None:
+        """Start a new task.
+
+        Args:
+            q_B: ``(n_boundary,)`` true boundary reward, revealed state by state on entering the boundary.
+            z0: ``None`` -> ones over all states (appendix A.2); ``(n_states,)`` shared by all runs, or
+                ``(runs, n_states)`` one per run. Copied. Its boundary part is the prior until observed.
+
+        The epoch counter is reset to 0 (the learning rate returns to ``alpha0``).
+        """
+        q_B = self.lm.check_task(q_B)
+        if q_B.ndim != 1:
+            raise ValueError(f"set_task takes one task q_B of shape ({self.lm.n_boundary},), got {q_B.shape}")
+        if not np.any(q_B > 0):
+            raise ValueError("q_B has no goal (all zero): every episode would fail")
+        if z0 is None:
+            z = np.ones((self.runs, self.n_states))
+        else:
+            z0 = np.asarray(z0, dtype=np.float64)
+            if z0.shape == (self.n_states,):
+                z = np.tile(z0, (self.runs, 1))
+            elif z0.shape == (self.runs, self.n_states):
+                z = z0.copy()
+            else:
+                raise ValueError(
+                    f"z0 must have shape ({self.n_states},) or (runs={self.runs}, {self.n_states}), got {z0.shape}"
+                )
+            if not np.all(np.isfinite(z)) or np.any(z < 0):
+                raise ValueError("z0 must be finite and non-negative (z = exp(-v))")
+        self.q_B = q_B
+        self._q_full = np.concatenate([self.q_I, q_B])
+        self.z = z
+        self.epoch = np.zeros(self.runs, dtype=np.int64)
+
+    # ------------------------------------------------------------------------------------ hooks
+    def sampling_z(self, states: np.ndarray, runs_idx: np.ndarray) -> np.ndarray:
+        """Desirability used to draw next states for the given runs: ``(len(runs_idx), n_states)``.
+
+        Default ``self.z[runs_idx]`` (the fast path gathers from ``self.z`` directly when this is not
+        overridden); online agents return their effective ``z``.
+        """
+        return self.z[runs_idx]
+
+    def on_transition(
+        self, runs_idx: np.ndarray, s: np.ndarray, s_next: np.ndarray, alpha: np.ndarray
+    ) -> None:
+        """Called after each batched update with the active runs, states, next states and rates (no-op)."""
+
+    # --------------------------------------------------------------------------------- training
+    def train(self, epochs: int, max_steps: int, *, quiet: bool = True) -> Curves:
+        """Run ``epochs`` episodes per run; return the learning curves ``(runs, epochs)``.
+
+        Args:
+            epochs: episodes per run.
+            max_steps: step limit per episode.
+            quiet: no progress bar (default).
+        """
+        for name, v in (("epochs", epochs), ("max_steps", max_steps)):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
+        if self.q_B is None:
+            raise ValueError("no task: call set_task(q_B) before train()")
+        from hlmdp.utils import progress
+
+        steps = np.empty((self.runs, epochs), dtype=np.int64)
+        success = np.zeros((self.runs, epochs), dtype=bool)
+        for e in progress(range(epochs), desc="z-learning", quiet=quiet):
+            steps[:, e], success[:, e] = self._episode(int(max_steps))
+            self.epoch += 1
+        return Curves(steps, success)
+
+    def _episode(self, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        nI = self.n_interior
+        rng = self.rng
+        q_full = self._q_full
+        z = self.z
+        custom = type(self).sampling_z is not ZLearning.sampling_z
+        steps = np.full(self.runs, max_steps, dtype=np.int64)
+        success = np.zeros(self.runs, dtype=bool)
+        idx = np.arange(self.runs)
+        s = rng.integers(nI, size=self.runs)
+        alpha_all = learning_rate(self.epoch, self.alpha0, self.decay)
+        for t in range(1, max_steps + 1):
+            nb = self.nbr[s]
+            pr = self.prob[s]
+            alpha = alpha_all[idx]
+            if self.sampling == "controlled":
+                zsamp = (
+                    np.take_along_axis(self.sampling_z(s, idx), nb, axis=1) if custom else z[idx[:, None], nb]
+                )
+                w = pr * zsamp
+                dead = ~np.any(w > 0, axis=1)
+                if dead.any():  # no desirable successor: fall back to the passive row (weight 1)
+                    w[dead] = pr[dead]
+            else:
+                zsamp = None
+                w = pr
+            k = draw(w, rng.random(idx.size))
+            s_next = np.take_along_axis(nb, k[:, None], axis=1)[:, 0]
+            boundary = s_next >= nI
+            if boundary.any():  # the true boundary value is revealed on entry
+                z[idx[boundary], s_next[boundary]] = q_full[s_next[boundary]]
+            target = update_target(
+                pr,
+                zsamp if zsamp is not None else pr,
+                z[idx, s_next],
+                self.q_I[s],
+                k,
+                sampling=self.sampling,
+                weighted=self.weighted,
+            )
+            z[idx, s] = (1.0 - alpha) * z[idx, s] + alpha * target
+            self.agent_steps += idx.size
+            self.on_transition(idx, s, s_next, alpha)
+            if boundary.any():
+                ended = idx[boundary]
+                goal = q_full[s_next[boundary]] > 0
+                steps[ended[goal]] = t
+                success[ended[goal]] = True
+                keep = ~boundary
+                idx, s = idx[keep], s_next[keep]
+                if idx.size == 0:
+                    break
+            else:
+                s = s_next
+        return steps, success
