@@ -1,0 +1,127 @@
+"""Fig 3.4 / appendix A.4: mean steps to goal grows linearly with the initialisation error ``||z* - z0||``.
+
+Settings (``config``): four rooms (appendix A.1.1), one fixed task -- the goal at the shadow of the
+top-left corner cell ``(0, 0)`` (``task="TL"``). ``runs`` independent runs of flat z-learning
+(:class:`hlmdp.agents.ZLearning`) x ``epochs`` episodes x ``max_steps`` steps. Next states are drawn from
+the controlled dynamics of the agent's current estimate (Eqn 2.13, as Sec. 3.3 says) and the update carries
+Todorov's importance weight (``sampling="controlled"``, ``weighted=True``, the SPEC default; set
+``weighted=False`` for the literal Alg. 1 update). Learning rate Eqn A.5 (``alpha0 = 1``, ``decay = 0.05``).
+
+Initialisation (A.4): ``z0 = lam * z* + (1 - lam) * z_rand`` over all states (interior and boundary; the
+boundary part is the agent's prior until it enters a boundary state and observes ``q_B``), with ``lam``
+evenly spaced in ``[0, 1]`` over the runs, ``z*`` the exact solution (``lm.solve``; power iteration gives
+the same to 1e-14), and ``z_rand`` i.i.d. uniform [0, 1) per state and per run, rescaled to the Euclidean
+norm of ``z*``. The reported error is normalised: ``init_error = ||z* - z0||_2 / ||z*||_2`` (all states).
+
+Results: ``init_error`` and ``mean_steps`` (one value per run, seeds concatenated; a non-goal boundary or a
+time-out counts ``max_steps``), ``pearson_r``, least-squares ``slope`` / ``intercept`` of mean steps on
+init error, ``success_rate``, ``pearson_r_per_seed``, and the smoothed curve (Eqn A.6 centred window of
+``smooth_k`` runs, ordered by init error) with its windowed standard deviation for the plot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hlmdp.agents import ZLearning
+from hlmdp.domains import four_rooms
+from hlmdp.experiment import Experiment
+from hlmdp.utils import smooth
+
+
+def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+    if not isinstance(config["weighted"], bool):
+        raise ValueError(f"weighted must be true or false (JSON), got {config['weighted']!r}")
+    lm = four_rooms()
+    if config["task"] not in lm.meta["corners"]:
+        raise ValueError(f"task must be one of {sorted(lm.meta['corners'])}, got {config['task']!r}")
+    q_B = lm.goal([lm.meta["corners"][config["task"]]])
+    z_star = lm.solve(q_B)
+    R = int(config["runs"])
+    errs, steps, succ, r_seed = [], [], [], []
+    for seed in seeds:
+        rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        lam = np.linspace(0.0, 1.0, R)[:, None]
+        z_rand = rng.random((R, lm.n_states))
+        z_rand *= np.linalg.norm(z_star) / np.linalg.norm(z_rand, axis=1, keepdims=True)
+        z0 = lam * z_star + (1.0 - lam) * z_rand
+        err = np.linalg.norm(z0 - z_star, axis=1) / np.linalg.norm(z_star)
+        agent = ZLearning(
+            lm,
+            R,
+            seed=rng,
+            sampling=config["sampling"],
+            weighted=config["weighted"],
+            alpha0=float(config["alpha0"]),
+            decay=float(config["decay"]),
+        )
+        agent.set_task(q_B, z0=z0)
+        curves = agent.train(int(config["epochs"]), int(config["max_steps"]), quiet=quiet)
+        ms = curves.steps.mean(axis=1)
+        errs.append(err)
+        steps.append(ms)
+        succ.append(curves.success.mean())
+        r_seed.append(float(np.corrcoef(err, ms)[0, 1]))
+    err, ms = np.concatenate(errs), np.concatenate(steps)
+    slope, intercept = np.polyfit(err, ms, 1)
+    order = np.argsort(err, kind="stable")
+    k = int(config["smooth_k"])
+    mean_s = smooth(ms[order], k)
+    sd_s = np.sqrt(np.maximum(smooth(ms[order] ** 2, k) - mean_s**2, 0.0))
+    return {
+        "init_error": err,
+        "mean_steps": ms,
+        "pearson_r": float(np.corrcoef(err, ms)[0, 1]),
+        "pearson_r_per_seed": r_seed,
+        "slope": float(slope),
+        "intercept": float(intercept),
+        "success_rate": float(np.mean(succ)),
+        "optimal_mean_steps": float(ms[np.argmin(err)]),
+        "smoothed_error": err[order],
+        "smoothed_mean": mean_s,
+        "smoothed_sd": sd_s,
+    }
+
+
+def plot(record: dict):
+    import matplotlib.pyplot as plt
+
+    res, cfg = record["results"], record["config"]
+    err, ms = np.asarray(res["init_error"]), np.asarray(res["mean_steps"])
+    x, m, sd = (np.asarray(res[k], dtype=float) for k in ("smoothed_error", "smoothed_mean", "smoothed_sd"))
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.scatter(err, ms, s=2, alpha=0.25, color="C0", lw=0, label="runs")
+    ax.plot(x, m, color="C3", label=f"moving average (k = {cfg['smooth_k']})")
+    ax.fill_between(x, m - sd, m + sd, color="C3", alpha=0.2, label="± 1 sd")
+    ax.set_xlabel(r"normalised initialisation error $\|z^* - z^0\|_2 / \|z^*\|_2$")
+    ax.set_ylabel(f"mean steps over {cfg['epochs']} epochs")
+    ax.set_title(
+        f"four rooms, task {cfg['task']}, {len(err)} runs: r = {res['pearson_r']:.3f}, "
+        f"{'weighted' if cfg['weighted'] else 'unweighted'} {cfg['sampling']} z-learning",
+        fontsize=9,
+    )
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+EXPERIMENT = Experiment(
+    id="fig3_4",
+    title="Mean steps to goal rise linearly with the initialisation error of z-learning",
+    thesis="Fig 3.4 (Sec. 3.3, appendix A.4)",
+    run=run,
+    plot=plot,
+    config={
+        "seeds": 1,
+        "task": "TL",
+        "runs": 10_000,
+        "epochs": 50,
+        "max_steps": 1000,
+        "sampling": "controlled",
+        "weighted": True,
+        "alpha0": 1.0,
+        "decay": 0.05,
+        "smooth_k": 200,
+    },
+    quick={"runs": 300, "epochs": 20, "max_steps": 300, "smooth_k": 30},
+)
