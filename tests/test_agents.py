@@ -55,11 +55,12 @@ def test_same_seed_same_curves_different_seed_differs(rooms):
     assert not np.array_equal(out[0][0].steps, out[2][0].steps)
 
 
-def test_curve_invariants(rooms):
+@pytest.mark.parametrize("overlap", [False, True])
+def test_curve_invariants(rooms, overlap):
     lm, q_B, _ = rooms
     ag = ZLearning(lm, 32, seed=0)
     ag.set_task(q_B)
-    c = ag.train(10, 50)
+    c = ag.train(10, 50, overlap=overlap)
     assert isinstance(c, Curves) and c.steps.shape == c.success.shape == (32, 10)
     assert np.all((c.steps >= 1) & (c.steps <= 50))
     assert np.all(c.steps[~c.success] == 50)  # failures (non-goal boundary or time-out) count max_steps
@@ -73,15 +74,18 @@ def test_curve_invariants(rooms):
     )
 
 
-@pytest.mark.parametrize(("sampling", "epochs", "factor"), [("passive", 400, 0.5), ("controlled", 150, 0.05)])
-def test_converges_towards_exact_z(rooms, sampling, epochs, factor):
+@pytest.mark.parametrize(
+    ("sampling", "epochs", "factor", "overlap"),
+    [("passive", 400, 0.5, False), ("controlled", 150, 0.05, False), ("controlled", 150, 0.05, True)],
+)
+def test_converges_towards_exact_z(rooms, sampling, epochs, factor, overlap):
     lm, q_B, z_star = rooms
     ag = ZLearning(lm, 20, seed=1, sampling=sampling)
     ag.set_task(q_B)
     e0 = rel_error(ag, z_star)
     errors = []
     for _ in range(4):
-        ag.train(epochs // 4, 1000)
+        ag.train(epochs // 4, 1000, overlap=overlap)
         errors.append(rel_error(ag, z_star))
     assert errors[-1] < factor * e0, (e0, errors)
     assert errors[-1] < errors[0]
@@ -118,13 +122,14 @@ def test_importance_weighted_fixed_point_is_true_z_by_enumeration():
     assert max(np.abs(bias_unweighted)) > 1e-3
 
 
-def test_agent_started_at_true_z_stays_there_only_when_weighted(rooms):
+@pytest.mark.parametrize("overlap", [False, True])
+def test_agent_started_at_true_z_stays_there_only_when_weighted(rooms, overlap):
     lm, q_B, z_star = rooms
     drift = {}
     for weighted in (True, False):
         ag = ZLearning(lm, 8, seed=0, weighted=weighted)
         ag.set_task(q_B, z0=z_star)
-        ag.train(5, 100)
+        ag.train(5, 100, overlap=overlap)
         drift[weighted] = np.max(np.abs(ag.z - z_star) / z_star.max())
     assert drift[True] < 1e-12
     assert drift[False] > 1e-3
@@ -151,6 +156,28 @@ def test_sampler_draws_controlled_distribution():
         freq = np.bincount(s_next[here], minlength=lm.n_states) / n
         sd = np.sqrt(U[state] * (1 - U[state]) / n)
         assert np.all(np.abs(freq - U[state]) <= 5 * sd + 1e-12), (state, freq, U[state])
+
+
+def test_overlapped_epochs_match_lockstep_in_distribution(rooms):
+    lm, q_B, z_star = rooms
+    means = {}
+    for overlap in (False, True):
+        ag = ZLearning(lm, 400, seed=11)
+        ag.set_task(q_B, z0=z_star)
+        c = ag.train(3, 1000, overlap=overlap)
+        np.testing.assert_array_equal(ag.epoch, 3)
+        assert c.success.all()  # z* never enters a non-goal boundary
+        means[overlap] = (c.steps.mean(), c.steps.std() / np.sqrt(c.steps.size))
+    (m0, se0), (m1, se1) = means[False], means[True]
+    assert abs(m0 - m1) < 5 * np.hypot(se0, se1)
+
+
+def test_single_successor_rows():
+    # a chain where each interior state has exactly one successor (K = 1): the draw must stay in range
+    lm = LMDP(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]), [0.9, 0.9, 1.0], 2)
+    ag = ZLearning(lm, 5, seed=0)
+    c = ag.train(3, 10)
+    assert c.success.all() and np.all((c.steps == 1) | (c.steps == 2))
 
 
 def test_sampling_hook_equivalent_to_fast_path(rooms):

@@ -142,6 +142,8 @@ def update_target(
     *,
     sampling: str = "controlled",
     weighted: bool = True,
+    norm: np.ndarray | None = None,
+    z_samp_next: np.ndarray | None = None,
 ) -> np.ndarray:
     """The z-learning target ``w * q_s * z(s')`` for a batch of sampled transitions.
 
@@ -153,6 +155,8 @@ def update_target(
         k: ``(m,)`` column of the drawn successor.
         sampling: ``"controlled"`` or ``"passive"``.
         weighted: apply Todorov's weight ``p(s'|s) / u(s'|s) = sum_k p_k z_samp_k / z_samp(s')``.
+        norm, z_samp_next: optional precomputed ``sum_k p_k z_samp_k`` ``(m,)`` and ``z_samp(s')`` ``(m,)``
+            (the batched agent has them from the draw); computed from ``prob``, ``z_samp``, ``k`` if omitted.
 
     Returns:
         ``(m,)`` targets. Rows whose successors all have ``z_samp = 0`` were drawn passively (weight 1).
@@ -161,13 +165,22 @@ def update_target(
     """
     target = q_s * z_next
     if sampling == "controlled" and weighted:
-        norm = np.sum(prob * z_samp, axis=1)
-        zs = np.take_along_axis(z_samp, k[:, None], axis=1)[:, 0]
+        if norm is None:
+            norm = np.sum(prob * z_samp, axis=1)
+        zs = np.take_along_axis(z_samp, k[:, None], axis=1)[:, 0] if z_samp_next is None else z_samp_next
         ok = (norm > 0) & (zs > 0)
         w = np.ones_like(norm)
         np.divide(norm, zs, out=w, where=ok)
         target = target * w
     return target
+
+
+def _cumsum_rows(w: np.ndarray) -> np.ndarray:
+    """Cumulative sum over axis 0 of a short-and-wide ``(K, m)`` array (row adds beat ``np.cumsum`` here)."""
+    c = w.copy()
+    for j in range(1, c.shape[0]):
+        c[j] += c[j - 1]
+    return c
 
 
 class ZLearning:
@@ -225,6 +238,7 @@ class ZLearning:
         self.n_states = lm.n_states
         self.nbr, self.prob = padded_rows(lm.P, np.arange(lm.n_interior))
         self.q_I = np.array(lm.q_I)
+        self._tables_T = (np.ascontiguousarray(self.nbr.T), np.ascontiguousarray(self.prob.T))
         self.z = np.ones((self.runs, self.n_states))
         self.epoch = np.zeros(self.runs, dtype=np.int64)
         self.q_B: np.ndarray | None = None
@@ -283,13 +297,19 @@ class ZLearning:
         """Called after each batched update with the active runs, states, next states and rates (no-op)."""
 
     # --------------------------------------------------------------------------------- training
-    def train(self, epochs: int, max_steps: int, *, quiet: bool = True) -> Curves:
+    def train(self, epochs: int, max_steps: int, *, quiet: bool = True, overlap: bool = False) -> Curves:
         """Run ``epochs`` episodes per run; return the learning curves ``(runs, epochs)``.
 
         Args:
             epochs: episodes per run.
             max_steps: step limit per episode.
             quiet: no progress bar (default).
+            overlap: ``False`` (default) -- epochs in lockstep: every run starts episode ``e`` together,
+                finished runs wait (masked out) for the slowest, and ``self.epoch`` advances for all runs
+                at once. ``True`` -- each run starts its next episode as soon as its last one ended
+                (runs are independent, so the curves have the same distribution; the random stream is
+                consumed differently, so they are not the same numbers). Far fewer time steps at small
+                active sets; ``self.epoch[r]`` then advances per run. Hooks see the same calls either way.
         """
         for name, v in (("epochs", epochs), ("max_steps", max_steps)):
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
@@ -298,6 +318,9 @@ class ZLearning:
             raise ValueError("no task: call set_task(q_B) before train()")
         from hlmdp.utils import progress
 
+        self.z = np.ascontiguousarray(self.z, dtype=np.float64)
+        if overlap:
+            return self._train_overlapped(int(epochs), int(max_steps), quiet)
         steps = np.empty((self.runs, epochs), dtype=np.int64)
         success = np.zeros((self.runs, epochs), dtype=bool)
         for e in progress(range(epochs), desc="z-learning", quiet=quiet):
@@ -305,52 +328,75 @@ class ZLearning:
             self.epoch += 1
         return Curves(steps, success)
 
+    def _step(self, idx: np.ndarray, s: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+        """One batched transition and update for runs ``idx`` at states ``s``; returns ``s_next``."""
+        nI, n = self.n_interior, self.n_states
+        zf = self.z.reshape(-1)  # flat view: z[r, s] == zf[r * n + s], cheaper than 2-D fancy indexing
+        # Successor tables transposed to (K, n_interior): per-step arrays are (K, m) with contiguous rows,
+        # so the cumulative sum over successors runs along the long axis.
+        nbrT, probT = self._tables_T
+        K = nbrT.shape[0]
+        controlled = self.sampling == "controlled"
+        m = idx.size
+        nb = np.take(nbrT, s, axis=1)  # (K, m); np.take is several times faster than nbrT[:, s]
+        pr = np.take(probT, s, axis=1)
+        row = idx * n
+        if controlled:
+            if type(self).sampling_z is ZLearning.sampling_z:
+                zsamp = zf[row + nb]
+            else:
+                zsamp = np.take_along_axis(self.sampling_z(s, idx), nb.T, axis=1).T
+            w = pr * zsamp
+        else:
+            zsamp, w = pr, pr
+        c = _cumsum_rows(w)
+        tot = c[-1]
+        if controlled and not np.all(tot > 0):  # no desirable successor: passive row, weight 1
+            dead = tot <= 0
+            c[:, dead] = np.cumsum(pr[:, dead], axis=0)
+            zsamp = zsamp.copy()
+            zsamp[:, dead] = 1.0
+            tot = c[-1]
+        u = self.rng.random(m) * tot
+        k = np.zeros(m, dtype=np.int64)  # inverse CDF: number of cumulative weights <= u
+        for j in range(K - 1):  # the last column is never counted, so k <= K - 1 despite round-off
+            k += c[j] <= u
+        pick = k * m + np.arange(m)
+        s_next = nb.reshape(-1)[pick]
+        flat_next = row + s_next
+        boundary = s_next >= nI
+        if boundary.any():  # the true boundary value is revealed on entry
+            zf[flat_next[boundary]] = self._q_full[s_next[boundary]]
+        target = update_target(
+            pr.T,
+            zsamp.T,
+            zf[flat_next],
+            self.q_I[s],
+            k,
+            sampling=self.sampling,
+            weighted=self.weighted,
+            norm=tot,
+            z_samp_next=zsamp.reshape(-1)[pick] if controlled else None,
+        )
+        flat_s = row + s
+        zf[flat_s] += alpha * (target - zf[flat_s])
+        self.agent_steps += m
+        self.on_transition(idx, s, s_next, alpha)
+        return s_next
+
     def _episode(self, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
         nI = self.n_interior
-        rng = self.rng
-        q_full = self._q_full
-        z = self.z
-        custom = type(self).sampling_z is not ZLearning.sampling_z
         steps = np.full(self.runs, max_steps, dtype=np.int64)
         success = np.zeros(self.runs, dtype=bool)
         idx = np.arange(self.runs)
-        s = rng.integers(nI, size=self.runs)
+        s = self.rng.integers(nI, size=self.runs)
         alpha_all = learning_rate(self.epoch, self.alpha0, self.decay)
         for t in range(1, max_steps + 1):
-            nb = self.nbr[s]
-            pr = self.prob[s]
-            alpha = alpha_all[idx]
-            if self.sampling == "controlled":
-                zsamp = (
-                    np.take_along_axis(self.sampling_z(s, idx), nb, axis=1) if custom else z[idx[:, None], nb]
-                )
-                w = pr * zsamp
-                dead = ~np.any(w > 0, axis=1)
-                if dead.any():  # no desirable successor: fall back to the passive row (weight 1)
-                    w[dead] = pr[dead]
-            else:
-                zsamp = None
-                w = pr
-            k = draw(w, rng.random(idx.size))
-            s_next = np.take_along_axis(nb, k[:, None], axis=1)[:, 0]
+            s_next = self._step(idx, s, alpha_all[idx])
             boundary = s_next >= nI
-            if boundary.any():  # the true boundary value is revealed on entry
-                z[idx[boundary], s_next[boundary]] = q_full[s_next[boundary]]
-            target = update_target(
-                pr,
-                zsamp if zsamp is not None else pr,
-                z[idx, s_next],
-                self.q_I[s],
-                k,
-                sampling=self.sampling,
-                weighted=self.weighted,
-            )
-            z[idx, s] = (1.0 - alpha) * z[idx, s] + alpha * target
-            self.agent_steps += idx.size
-            self.on_transition(idx, s, s_next, alpha)
             if boundary.any():
                 ended = idx[boundary]
-                goal = q_full[s_next[boundary]] > 0
+                goal = self._q_full[s_next[boundary]] > 0
                 steps[ended[goal]] = t
                 success[ended[goal]] = True
                 keep = ~boundary
@@ -360,3 +406,37 @@ class ZLearning:
             else:
                 s = s_next
         return steps, success
+
+    def _train_overlapped(self, epochs: int, max_steps: int, quiet: bool) -> Curves:
+        from hlmdp.utils import progress
+
+        nI, rng = self.n_interior, self.rng
+        steps = np.full((self.runs, epochs), max_steps, dtype=np.int64)
+        success = np.zeros((self.runs, epochs), dtype=bool)
+        idx = np.arange(self.runs)
+        s = rng.integers(nI, size=self.runs)
+        t = np.zeros(self.runs, dtype=np.int64)  # steps so far in each active run's episode
+        done = np.zeros(self.runs, dtype=np.int64)  # episodes finished in this call
+        rate = learning_rate(np.arange(int(self.epoch.max()) + epochs + 1), self.alpha0, self.decay)
+        bar = progress(total=self.runs * epochs, desc="z-learning", quiet=quiet)
+        while idx.size:
+            s = self._step(idx, s, rate[self.epoch[idx]])
+            t += 1
+            boundary = s >= nI
+            end = boundary | (t >= max_steps)
+            if end.any():
+                ended = idx[end]
+                goal = boundary[end] & (self._q_full[s[end]] > 0)
+                e = done[ended]
+                steps[ended[goal], e[goal]] = t[end][goal]
+                success[ended[goal], e[goal]] = True
+                done[ended] += 1
+                self.epoch[ended] += 1
+                bar.update(ended.size)
+                s[end] = rng.integers(nI, size=ended.size)
+                t[end] = 0
+                keep = done[idx] < epochs
+                if not keep.all():
+                    idx, s, t = idx[keep], s[keep], t[keep]
+        bar.close()
+        return Curves(steps, success)
