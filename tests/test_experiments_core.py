@@ -1,6 +1,7 @@
 """Smoke tests of the core experiments (fig4_3, fig3_4) on their quick budgets."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,3 +52,19 @@ def test_fig3_4_rejects_bad_settings(experiments, tmp_path):
         run_experiment(experiments["fig3_4"], tmp_path, quick=True, overrides={"weighted": "False"})
     with pytest.raises(ValueError, match="task must be one of"):
         run_experiment(experiments["fig3_4"], tmp_path, quick=True, overrides={"task": "middle"})
+
+
+def test_benchmark_framework_protocol(monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1]))  # the repo root holds benchmarks/
+    import benchmarks
+
+    assert "core" in benchmarks.discover()
+    row = {"name": "x", "value": 1.5, "unit": "s", "baseline": 3.0, "ratio": 2.0, "note": ""}
+    checked = benchmarks._check_row("core", row)
+    assert checked["topic"] == "core" and checked["ratio"] == 2.0
+    with pytest.raises(ValueError, match="lacks keys"):
+        benchmarks._check_row("core", {"name": "x", "value": 1})
+    table = benchmarks.format_table([checked])
+    assert "ratio" in table.splitlines()[0] and "x" in table.splitlines()[2]
+    with pytest.raises(ValueError, match="no benchmark topic"):
+        benchmarks.run_all(only=["nope"])
