@@ -7,11 +7,19 @@ the controlled dynamics of the agent's current estimate (Eqn 2.13, as Sec. 3.3 s
 Todorov's importance weight (``sampling="controlled"``, ``weighted=True``, the SPEC default; set
 ``weighted=False`` for the literal Alg. 1 update). Learning rate Eqn A.5 (``alpha0 = 1``, ``decay = 0.05``).
 
-Initialisation (A.4): ``z0 = lam * z* + (1 - lam) * z_rand`` over all states (interior and boundary; the
-boundary part is the agent's prior until it enters a boundary state and observes ``q_B``), with ``lam``
-evenly spaced in ``[0, 1]`` over the runs, ``z*`` the exact solution (``lm.solve``; power iteration gives
-the same to 1e-14), and ``z_rand`` i.i.d. uniform [0, 1) per state and per run, rescaled to the Euclidean
-norm of ``z*``. The reported error is normalised: ``init_error = ||z* - z0||_2 / ||z*||_2`` (all states).
+Initialisation (A.4): ``z0 = lam * z* + (1 - lam) * z_rand`` with ``lam`` evenly spaced in ``[0, 1]`` over
+the runs, ``z*`` the exact solution (``lm.solve``; power iteration gives the same to 1e-14), and ``z_rand``
+i.i.d. uniform [0, 1) per state and per run, rescaled to the Euclidean norm of ``z*`` (over all states).
+``boundary_prior`` decides the boundary part of ``z0``:
+
+* ``"known"`` (default): ``z0_B = q_B``. Fig 3.4 sits in the offline setting of Sec. 3, where the agent
+  "receives the corresponding boundary reward structure r_B" when a task is presented (A.3), so only the
+  interior estimate is perturbed.
+* ``"interpolated"``: the formula over all states; the boundary part is then a prior until the agent enters
+  a boundary state and observes ``q_B``. Every unknown non-goal boundary is found by entering it, which
+  costs a failed episode counted as ``max_steps`` (A.4), so mean steps saturate near ``max_steps``.
+
+The reported error is normalised: ``init_error = ||z* - z0||_2 / ||z*||_2`` (over all states).
 
 Results: ``init_error`` and ``mean_steps`` (one value per run, seeds concatenated; a non-goal boundary or a
 time-out counts ``max_steps``), ``pearson_r``, least-squares ``slope`` / ``intercept`` of mean steps on
@@ -32,6 +40,10 @@ from hlmdp.utils import smooth
 def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
     if not isinstance(config["weighted"], bool):
         raise ValueError(f"weighted must be true or false (JSON), got {config['weighted']!r}")
+    if config["boundary_prior"] not in ("interpolated", "known"):
+        raise ValueError(
+            f"boundary_prior must be 'interpolated' or 'known', got {config['boundary_prior']!r}"
+        )
     lm = four_rooms()
     if config["task"] not in lm.meta["corners"]:
         raise ValueError(f"task must be one of {sorted(lm.meta['corners'])}, got {config['task']!r}")
@@ -45,6 +57,8 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
         z_rand = rng.random((R, lm.n_states))
         z_rand *= np.linalg.norm(z_star) / np.linalg.norm(z_rand, axis=1, keepdims=True)
         z0 = lam * z_star + (1.0 - lam) * z_rand
+        if config["boundary_prior"] == "known":  # the task's q_B is given up front (as in A.3)
+            z0[:, lm.n_interior :] = q_B
         err = np.linalg.norm(z0 - z_star, axis=1) / np.linalg.norm(z_star)
         agent = ZLearning(
             lm,
@@ -97,7 +111,7 @@ def plot(record: dict):
     ax.set_ylabel(f"mean steps over {cfg['epochs']} epochs")
     ax.set_title(
         f"four rooms, task {cfg['task']}, {len(err)} runs: r = {res['pearson_r']:.3f}, "
-        f"{'weighted' if cfg['weighted'] else 'unweighted'} {cfg['sampling']} z-learning",
+        f"{'weighted' if cfg['weighted'] else 'unweighted'} {cfg['sampling']} z-learning, z0_B {cfg['boundary_prior']}",
         fontsize=9,
     )
     ax.legend(loc="upper left", fontsize=8)
@@ -122,6 +136,7 @@ EXPERIMENT = Experiment(
         "alpha0": 1.0,
         "decay": 0.05,
         "smooth_k": 200,
+        "boundary_prior": "known",
     },
     quick={"runs": 300, "epochs": 20, "max_steps": 300, "smooth_k": 30},
 )

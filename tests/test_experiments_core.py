@@ -34,6 +34,7 @@ def test_fig3_4_quick(experiments, tmp_path):
     rec = run_experiment(experiments["fig3_4"], tmp_path, quick=True)
     cfg, res = rec["config"], rec["results"]
     assert cfg["sampling"] == "controlled" and cfg["weighted"] is True  # the update used is recorded
+    assert cfg["boundary_prior"] == "known"
     runs = cfg["runs"]
     err, steps = np.array(res["init_error"]), np.array(res["mean_steps"])
     assert err.shape == steps.shape == (runs,)
@@ -50,6 +51,8 @@ def test_fig3_4_quick(experiments, tmp_path):
 def test_fig3_4_rejects_bad_settings(experiments, tmp_path):
     with pytest.raises(ValueError, match="weighted must be true or false"):
         run_experiment(experiments["fig3_4"], tmp_path, quick=True, overrides={"weighted": "False"})
+    with pytest.raises(ValueError, match="boundary_prior must be"):
+        run_experiment(experiments["fig3_4"], tmp_path, quick=True, overrides={"boundary_prior": "guess"})
     with pytest.raises(ValueError, match="task must be one of"):
         run_experiment(experiments["fig3_4"], tmp_path, quick=True, overrides={"task": "middle"})
 
