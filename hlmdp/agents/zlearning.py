@@ -15,8 +15,11 @@ with ``a = alpha0 / (1 + decay * epoch)`` (Eqn A.5) and ``w`` Todorov's importan
 point is *not* the optimal ``z``; see :func:`update_target`). On entering boundary ``b`` its true value
 ``q_B[b]`` is revealed and stored, ``z[b] := q_B[b]``, before the update uses it.
 
-Runs within an epoch step in lockstep; a finished run leaves the active set (the arrays are compressed),
-so the cost is proportional to the agent-steps actually taken plus a small overhead per time step.
+By default runs within an epoch step in lockstep; a finished run leaves the active set (the arrays are
+compressed), so the cost is proportional to the agent-steps actually taken plus a small overhead per time
+step. ``train(..., overlap=True)`` lets each run start its next episode as soon as its last one ended.
+Next states are drawn by inverse CDF from padded successor tables built once from the CSR ``P``, with one
+uniform per run and step; ``self.z`` is updated in place (kept C-contiguous).
 """
 
 from __future__ import annotations
