@@ -24,7 +24,7 @@ the floor collides with nothing). Contacts are frictionless (condim 1).
 
   <worldbody>
     <light name="light" pos="0 0 1"/>
-    <camera name="fixed" pos="0 0 .75" quat="1 0 0 0"/>
+    <camera name="fixed" pos="0 0 .85" quat="1 0 0 0"/>
     <geom name="ground" type="plane" pos="0 0 0" size=".33 .33 .1" material="grid"/>
 
     <!-- outer walls, just outside the arena -->

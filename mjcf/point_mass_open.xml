@@ -20,7 +20,7 @@ read by the discretiser as 25 x 25 cells of 0.024. Contacts between the mass and
 
   <worldbody>
     <light name="light" pos="0 0 1"/>
-    <camera name="fixed" pos="0 0 .75" quat="1 0 0 0"/>
+    <camera name="fixed" pos="0 0 .85" quat="1 0 0 0"/>
     <geom name="ground" type="plane" pos="0 0 0" size=".33 .33 .1" material="grid"/>
     <geom name="wall_west" class="wall" pos="-.31 0 .02" size=".01 .32 .02"/>
     <geom name="wall_east" class="wall" pos=".31 0 .02" size=".01 .32 .02"/>

@@ -1,0 +1,328 @@
+"""``hlmdp demo SCENE --out DIR``: a MuJoCo scene end to end (the README's ``make demo``).
+
+1. Build (or load from the cache) the scene's cell graph (:func:`hlmdp.mujoco.discretise.discretise`).
+2. Solve a goal task and a second task together (one sparse LU, two right-hand sides); compose them
+   zero-shot by linearity (``z`` of ``q1 + q2`` is ``z1 + z2``: an OR of the goals) and check the composition
+   against a direct solve.
+3. Execute the goal in simulation from several random starts with every executor (``resample``, ``greedy``,
+   ``target``, ``replay``) and a random-control baseline, and the composed goal with ``--composed-executor``.
+4. Write ``DIR/summary.json``, desirability heat-maps (PNG), MP4/GIF videos, and print a short table.
+
+``summary.json`` holds ``graph`` (cells, build_s, solve_s, ...), ``executors`` (``resample``, ``greedy``,
+``target``, ``replay``: success, steps, seconds, fidelity (null without an intended cell), in_graph,
+predicted_steps), ``random`` and ``composed`` (same keys), the episodes, seeds and settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["add_arguments", "main", "run_demo"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from hlmdp.mujoco.scenes import SCENES
+
+    p.add_argument("scene", choices=sorted(SCENES), help="scene to run")
+    p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
+    p.add_argument(
+        "--quick", action="store_true", help="small budget: fewer samples and episodes, short videos"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the starts and executors (default 0)")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per executor (default 64, quick 8)")
+    p.add_argument("--task", default=None, help="goal task of the scene (default its first)")
+    p.add_argument(
+        "--compose", default=None, help="second task, OR-composed with the goal (default its second)"
+    )
+    p.add_argument("--K", type=int, default=32, help="sampled controls per macro-step for resample/greedy")
+    p.add_argument("--max-steps", type=int, default=100, help="macro-step limit per episode")
+    p.add_argument("--composed-executor", default="target", help="executor for the composed goal")
+    p.add_argument("--nthread", type=int, default=None, help="rollout threads (default min(2, cpus))")
+    p.add_argument("--no-video", action="store_true", help="skip MP4/GIF rendering")
+    p.add_argument(
+        "--no-cache", action="store_true", help="rebuild the graph, ignore and do not write the cache"
+    )
+    p.add_argument("--quiet", action="store_true", default=None, help="no progress bars")
+
+
+def main(args: argparse.Namespace) -> int:
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    summary = run_demo(
+        args.scene,
+        args.out,
+        quick=args.quick,
+        seed=args.seed,
+        episodes=args.episodes,
+        task=args.task,
+        compose=args.compose,
+        K=args.K,
+        max_steps=args.max_steps,
+        composed_executor=args.composed_executor,
+        nthread=args.nthread,
+        video=not args.no_video,
+        cache=not args.no_cache,
+        quiet=args.quiet,
+    )
+    print(format_table(summary))
+    print(f"wrote {Path(args.out) / 'summary.json'} ({summary['total_s']:.1f} s)")
+    return 0
+
+
+def _row(m: dict) -> str:
+    def f(v, fmt):
+        return format("-", fmt[0] + fmt[1:].split(".")[0]) if v is None else format(v, fmt)
+
+    return (
+        f"{m['success']:>7.2f} {f(m['steps'], '>7.1f')} {f(m['seconds'], '>7.1f')} "
+        f"{f(m['fidelity'], '>8.2f')} {f(m['in_graph'], '>8.3f')} {f(m.get('predicted_steps'), '>9.1f')}"
+    )
+
+
+def format_table(summary: dict) -> str:
+    g = summary["graph"]
+    lines = [
+        f"{summary['scene']}: {g['cells']} cells, build {g['build_s']:.2f} s"
+        f"{' (cached)' if g['from_cache'] else ''}, solve {g['solve_s'] * 1e3:.1f} ms, "
+        f"{summary['episodes']} episodes, goal {summary['tasks']['goal']!r}",
+        f"{'executor':<10} {'success':>7} {'steps':>7} {'sim s':>7} {'fidelity':>8} {'in_graph':>8} {'predicted':>9}",
+    ]
+    for k, m in summary["executors"].items():
+        lines.append(f"{k:<10} {_row(m)}")
+    lines.append(f"{'random':<10} {_row(summary['random'])}")
+    lines.append(
+        f"{'composed':<10} {_row(summary['composed'])}   ({summary['composed']['executor']}, OR of goals)"
+    )
+    return "\n".join(lines)
+
+
+def run_demo(
+    scene_name: str,
+    out: str | os.PathLike,
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    episodes: int | None = None,
+    task: str | None = None,
+    compose: str | None = None,
+    K: int = 32,
+    max_steps: int = 100,
+    composed_executor: str = "target",
+    nthread: int | None = None,
+    video: bool = True,
+    cache: bool = True,
+    quiet: bool | None = None,
+) -> dict[str, Any]:
+    """Run the demo and return (and write) its summary; see the module docstring."""
+    from hlmdp.mujoco.discretise import discretise
+    from hlmdp.mujoco.execute import EXECUTORS, execute, predicted_steps, random_starts
+    from hlmdp.mujoco.scenes import scene
+    from hlmdp.utils import versions, write_json
+
+    t_start = time.perf_counter()
+    sc = scene(scene_name)
+    names = list(sc.tasks)
+    task = task or names[0]
+    compose = compose or next(n for n in names if n != task)
+    for t in (task, compose):
+        if t not in sc.tasks:
+            raise ValueError(f"scene {scene_name!r} has no task {t!r}; its tasks: {', '.join(names)}")
+    if composed_executor not in EXECUTORS or composed_executor == "random":
+        raise ValueError(
+            f"composed_executor must be one of {', '.join(EXECUTORS[:-1])}, got {composed_executor!r}"
+        )
+    E = episodes or (8 if quick else 64)
+    if E < 1:
+        raise ValueError(f"episodes must be >= 1, got {E}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    overrides = {"samples": max(8, sc.samples // 4)} if quick else {}
+    graph = discretise(scene_name, cache=cache, nthread=nthread, quiet=quiet, **overrides)
+    lm = graph.lmdp
+    r1, r2 = sc.tasks[task], sc.tasks[compose]
+    cells1, cells2 = graph.region_cells(r1), graph.region_cells(r2)
+    q1, q2 = lm.goal(cells1), lm.goal(cells2)
+
+    t0 = time.perf_counter()
+    Z = lm.solve(np.stack([q1, q2], axis=1))  # one LU factorisation, two tasks (the task basis)
+    solve_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lm.solve(q1)  # re-solve with the cached factorisation
+    resolve_s = time.perf_counter() - t0
+    z1 = Z[:, 0]
+    z_or = Z[:, 0] + Z[:, 1]  # zero-shot OR composition (linearity of z in q_B)
+    z_direct = lm.solve(q1 + q2)
+    comp_err = float(np.max(np.abs(z_or - z_direct) / np.maximum(np.abs(z_direct), 1e-300)))
+
+    ss = np.random.SeedSequence(seed)
+    s_starts, s_comp, *s_exec = ss.spawn(2 + len(EXECUTORS) + 1)
+    starts = random_starts(graph, E, exclude=r1, seed=np.random.default_rng(s_starts))
+    starts_c = _starts_outside(graph, E, [r1, r2], np.random.default_rng(s_comp))
+    start_cells = graph.locate(starts)
+    pred_u = float(np.mean(predicted_steps(graph, z1, cells1, start_cells)))
+    pred_p = float(np.mean(predicted_steps(graph, None, cells1, start_cells)))
+    both = np.union1d(cells1, cells2)
+    pred_c = float(np.mean(predicted_steps(graph, z_or, both, graph.locate(starts_c))))
+    region_or = _AnyRegion([r1, r2])
+
+    kw = dict(K=K, max_steps=max_steps, nthread=nthread, quiet=quiet)
+    results, metrics, exec_s = {}, {}, {}
+    record = 0 if not video else (1 if quick else 2)
+    for i, ex in enumerate(EXECUTORS):
+        t0 = time.perf_counter()
+        ep = execute(graph, None if ex == "random" else z1, r1, starts, ex, seed=np.random.default_rng(s_exec[i]),
+                     record=record if ex in ("greedy", "random") else 0, **kw)  # fmt: skip
+        exec_s[ex] = time.perf_counter() - t0
+        results[ex] = ep
+        metrics[ex] = {**ep.metrics(), "predicted_steps": pred_p if ex == "random" else pred_u}
+    t0 = time.perf_counter()
+    ep_c = execute(graph, z_or, region_or, starts_c, composed_executor, seed=np.random.default_rng(s_exec[-1]),
+                   record=record, **kw)  # fmt: skip
+    exec_s["composed"] = time.perf_counter() - t0
+    reached = _which_goal(graph, ep_c, [r1, r2])
+    composed = {
+        **ep_c.metrics(),
+        "predicted_steps": pred_c,
+        "executor": composed_executor,
+        "tasks": [task, compose],
+        "reached": reached,
+    }
+
+    files = _write_figures(
+        out, graph, sc, (task, compose), z1, z_or, results["greedy"], ep_c, quick=quick, video=video
+    )
+
+    summary = {
+        "scene": scene_name,
+        "graph": {
+            "cells": graph.n,
+            "build_s": graph.report.get("build_s") if not graph.from_cache else graph.report.get("load_s"),
+            "sampling_build_s": graph.report.get("build_s"),
+            "from_cache": graph.from_cache,
+            "solve_s": solve_s,
+            "resolve_s": resolve_s,
+            "successors_mean": graph.report["successors_mean"],
+            "self_loop_share": graph.report["self_loop_share"],
+            "unreached": graph.report["unreached"],
+            "landings_in_walls": graph.report["landings_in_walls"],
+            "landings_outside": graph.report["landings_outside"],
+            "drift_max_cells": graph.report["drift_max_cells"],
+            "steps_per_s": graph.report["steps_per_s"],
+            "samples_per_cell": graph.settings.samples,
+            "hold": graph.settings.hold,
+            "brake": graph.settings.brake,
+            "key": graph.key[:16],
+        },
+        "tasks": {
+            "goal": task,
+            "goal_label": r1.label,
+            "goal_cells": len(cells1),
+            "compose": compose,
+            "compose_label": r2.label,
+            "compose_cells": len(cells2),
+            "composition_max_rel_error": comp_err,
+        },
+        "executors": {k: metrics[k] for k in EXECUTORS if k != "random"},
+        "random": metrics["random"],
+        "composed": composed,
+        "episodes": E,
+        "seeds": {"demo": seed, "graph": graph.settings.seed},
+        "settings": {"K": K, "max_steps": max_steps, "quick": quick, "macro_step_s": _macro_s(graph)},
+        "execute_s": exec_s,
+        "files": files,
+        "versions": versions(),
+    }
+    summary["total_s"] = time.perf_counter() - t_start
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def _macro_s(graph) -> float:
+    return (graph.settings.hold + graph.settings.brake) * graph.model.opt.timestep
+
+
+class _AnyRegion:
+    """The union (OR) of regions: success when the true state lies in any of them."""
+
+    def __init__(self, regions):
+        self.regions = regions
+        self.label = " OR ".join(getattr(r, "label", "?") for r in regions)
+
+    def contains(self, model, qpos):
+        return np.any([r.contains(model, qpos) for r in self.regions], axis=0)
+
+
+def _starts_outside(graph, n, regions, rng):
+    from hlmdp.mujoco.execute import random_starts
+
+    ok = np.ones(graph.n, dtype=bool)
+    for r in regions:
+        ok[graph.region_cells(r)] = False
+    out = random_starts(graph, 4 * n, seed=rng)
+    keep = out[ok[graph.locate(out)]]
+    if len(keep) < n:
+        raise ValueError("too few start cells outside the goal regions")
+    return keep[:n]
+
+
+def _which_goal(graph, ep, regions) -> dict:
+    """How many successful composed episodes ended in each region (judged on the final true state)."""
+    return {
+        getattr(r, "label", str(i)): int((r.contains(graph.model, ep.final) & ep.success).sum())
+        for i, r in enumerate(regions)
+    }
+
+
+def _write_figures(out, graph, sc, tasks, z1, z_or, ep_goal, ep_comp, *, quick, video) -> dict:
+    from hlmdp.mujoco.render import floor_heat_model, gl_available, heatmap_png, render_frames, write_video
+    from hlmdp.mujoco.scenes import load_model, read_model
+
+    files: dict[str, Any] = {}
+    r1, r2 = sc.tasks[tasks[0]], sc.tasks[tasks[1]]
+    n = graph.n
+    point_mass = "point_mass" in sc.tags
+    if graph.grid.d == 2:
+        regions = [r1] if point_mass else []
+        trajs = ep_goal.trajectories if point_mass else None
+        heatmap_png(graph, z1[:n], out / "heatmap_goal.png", title=f"{sc.name}: z of goal {tasks[0]!r}", regions=regions,
+                    trajectories=trajs)  # fmt: skip
+        heatmap_png(graph, z_or[:n], out / "heatmap_composed.png", title=f"z of {tasks[0]!r} OR {tasks[1]!r} (zero-shot)",
+                    regions=[r1, r2] if point_mass else [], trajectories=ep_comp.trajectories if point_mass else None)  # fmt: skip
+        files["heatmaps"] = ["heatmap_goal.png", "heatmap_composed.png"]
+    if not video:
+        return files
+    ok, why = gl_available()
+    if not ok:
+        print(
+            f"no video: no GL backend could be loaded ({why}); set MUJOCO_GL=osmesa or egl", file=sys.stderr
+        )
+        files["video_skipped"] = why
+        return files
+    t0 = time.perf_counter()
+    nframes = 0
+    for tag, ep, z, reg in (("goal", ep_goal, z1, r1), ("composed", ep_comp, z_or, None)):
+        if not ep.trajectories:
+            continue
+        model = floor_heat_model(read_model(sc.name), graph, z[:n]) if point_mass else load_model(sc.name)
+        target = None
+        if not point_mass and hasattr(r1, "pos"):
+            target = ("target", np.asarray((reg or r1).pos))
+        traj = np.concatenate(ep.trajectories)
+        frames = render_frames(model, traj, every=2, target=target)
+        nframes += len(frames)
+        fps = 1.0 / (2 * graph.model.opt.timestep)
+        write_video(frames, out / f"{tag}.mp4", fps=fps)
+        files.setdefault("videos", []).append(f"{tag}.mp4")
+        if tag == "goal":
+            write_video(frames[::2][: 150 if not quick else 40], out / "goal.gif", fps=fps / 2)
+            files["videos"].append("goal.gif")
+    files["render_s"] = time.perf_counter() - t0
+    files["frames"] = nframes
+    return files

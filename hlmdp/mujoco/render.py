@@ -1,0 +1,228 @@
+"""Rendering: frames through ``mujoco.Renderer``, MP4/GIF, desirability heat-maps (SPEC section 8).
+
+Headless rendering needs ``MUJOCO_GL=osmesa`` (libOSMesa) or ``egl``; set it before ``mujoco`` is first
+imported (the CLI and the tests do). Renderers are always closed (context managers), so nothing is printed
+at interpreter exit. Shadows and reflections are off by default (they cost most of the frame time under
+OSMesa); the point-mass heat-map is a texture on a plane just above the floor (:func:`floor_heat_model`).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hlmdp.utils import atomic_path
+
+__all__ = ["floor_heat_model", "gl_available", "heatmap_png", "render_frames", "write_video"]
+
+
+def gl_available() -> tuple[bool, str]:
+    """Whether an offscreen GL context can be made: ``(ok, reason)`` (the reason names the backend)."""
+    backend = os.environ.get("MUJOCO_GL", "(unset)")
+    try:
+        import mujoco
+
+        m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='.1'/></worldbody></mujoco>")
+        with mujoco.Renderer(m, 16, 16) as r:
+            d = mujoco.MjData(m)
+            r.update_scene(d)
+            r.render()
+    except Exception as err:  # any failure to load or create a context
+        return False, f"MUJOCO_GL={backend}: {type(err).__name__}: {err}"
+    return True, f"MUJOCO_GL={backend}"
+
+
+def _colours(values: np.ndarray, cmap: str = "viridis", log: bool = True) -> np.ndarray:
+    """``(n, 4)`` RGBA in [0, 1] of values (log10 scaled over the finite positive range)."""
+    from matplotlib import colormaps
+
+    v = np.asarray(values, dtype=np.float64)
+    if log:
+        pos = v > 0
+        floor = np.min(v[pos]) if pos.any() else 1.0
+        v = np.log10(np.where(pos, v, floor))
+    lo, hi = np.min(v), np.max(v)
+    t = (v - lo) / (hi - lo) if hi > lo else np.zeros_like(v)
+    return np.asarray(colormaps[cmap](t))
+
+
+def floor_heat_model(xml: str, graph: Any, values: np.ndarray, *, upscale: int = 8) -> Any:
+    """Compile ``xml`` with a per-cell heat-map of ``values`` ``(n,)`` as a texture just above the floor.
+
+    The heat-map is a 2-D texture (log10 colour scale, blocked cells grey) on a non-colliding plane that
+    covers the grid, so it costs one textured quad per frame (per-cell geoms would cost a draw call each).
+    Point-mass (x, y slide) grids only.
+    """
+    import mujoco
+
+    grid = graph.grid
+    if grid.d != 2:
+        raise ValueError(f"a floor heat-map needs a 2-D (x, y) grid, got {grid.d} dimensions")
+    rgb = np.full((grid.n_all, 3), 0.55)
+    rgb[graph.flat] = _colours(values)[:, :3]
+    img = (rgb.reshape(*grid.cells, 3).transpose(1, 0, 2)[::-1] * 255).astype(
+        np.uint8
+    )  # rows: y from the top
+    img = np.repeat(np.repeat(img, upscale, axis=0), upscale, axis=1)
+    spec = mujoco.MjSpec.from_string(xml)
+    tex = spec.add_texture(
+        name="hlmdp_heat",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        width=img.shape[1],
+        height=img.shape[0],
+        nchannel=3,
+    )
+    tex.data = img.tobytes()
+    mat = spec.add_material(name="hlmdp_heat")
+    mat.textures[int(mujoco.mjtTextureRole.mjTEXROLE_RGB)] = "hlmdp_heat"
+    centre = (grid.lo + grid.hi) / 2
+    half = (grid.hi - grid.lo) / 2
+    spec.worldbody.add_geom(
+        name="hlmdp_heat",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[half[0], half[1], 0.01],
+        pos=[centre[0], centre[1], 0.0005],
+        material="hlmdp_heat",
+        contype=0,
+        conaffinity=0,
+    )
+    return spec.compile()
+
+
+def render_frames(
+    model: Any,
+    qpos: np.ndarray,
+    *,
+    width: int = 320,
+    height: int = 240,
+    camera: str | int = "fixed",
+    every: int = 1,
+    shadows: bool = False,
+    reflections: bool = False,
+    target: tuple[str, np.ndarray] | None = None,
+) -> np.ndarray:
+    """Render ``qpos`` ``(T, nq)`` (kinematics only) to ``(ceil(T / every), height, width, 3)`` uint8 frames.
+
+    Args:
+        model: an ``MjModel`` with an offscreen buffer at least ``width x height``.
+        qpos: the trajectory.
+        camera: camera name or id.
+        every: render every ``every``-th state.
+        shadows, reflections: the costly render flags.
+        target: ``(geom name, (x, y))`` moves a decoration geom (e.g. the reacher's target) for the video.
+    """
+    import mujoco
+
+    qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    if qpos.shape[1] != model.nq:
+        raise ValueError(f"qpos must have shape (T, nq={model.nq}), got {qpos.shape}")
+    if target is not None:
+        model = _copy_with_target(model, *target)
+    d = mujoco.MjData(model)
+    picks = qpos[::every]
+    out = np.empty((len(picks), height, width, 3), dtype=np.uint8)
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except ValueError as err:
+        raise ValueError(f"cannot render {width}x{height}: {err}") from None
+    with renderer as r:
+        for k, q in enumerate(picks):
+            d.qpos[:] = q
+            mujoco.mj_forward(model, d)
+            r.update_scene(d, camera=camera)
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
+            out[k] = r.render()
+    return out
+
+
+def _copy_with_target(model: Any, name: str, xy: np.ndarray) -> Any:
+    import copy
+
+    import mujoco
+
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+    if g < 0:
+        raise ValueError(f"model has no geom {name!r} to place the target")
+    m = copy.copy(model)
+    m.geom_pos[g, :2] = xy
+    return m
+
+
+def write_video(frames: np.ndarray, path: str | os.PathLike, *, fps: float = 25) -> Path:
+    """Write ``(T, H, W, 3)`` uint8 frames as MP4 (imageio-ffmpeg, H.264) or GIF, chosen by the suffix."""
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise ValueError(f"video path must end in .mp4 or .gif, got {path.name!r}")
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        raise ValueError(f"frames must be a (T, H, W, 3) uint8 array, got {frames.shape} {frames.dtype}")
+    with atomic_path(path) as tmp:
+        if suffix == ".mp4":
+            with imageio.get_writer(tmp, format="FFMPEG", fps=fps, macro_block_size=8, quality=7) as w:
+                for f in frames:
+                    w.append_data(f)
+        else:
+            imageio.mimsave(tmp, list(frames), format="GIF", duration=1.0 / fps, loop=0)
+    return path
+
+
+def heatmap_png(
+    graph: Any,
+    values: np.ndarray,
+    path: str | os.PathLike,
+    *,
+    title: str = "",
+    regions: list[Any] | None = None,
+    trajectories: list[np.ndarray] | None = None,
+    log: bool = True,
+    label: str = "log10 z",
+) -> Path:
+    """A 2-D heat-map of per-cell ``values`` ``(n,)`` over the grid (walls grey), with regions and paths.
+
+    For a point mass the axes are x, y in metres (the floor); for a 2-link reacher they are the joint angles.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    grid = graph.grid
+    if grid.d != 2:
+        raise ValueError(f"heatmap_png draws 2-D grids, got {grid.d} dimensions")
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != (graph.n,):
+        raise ValueError(f"values must have shape (n={graph.n},), got {v.shape}")
+    img = np.full(grid.n_all, np.nan)
+    if log:
+        pos = v > 0
+        img[graph.flat] = np.log10(np.where(pos, v, np.min(v[pos]) if pos.any() else 1.0))
+    else:
+        img[graph.flat] = v
+    img = img.reshape(tuple(grid.cells)).T  # rows = second coordinate
+    fig, ax = plt.subplots(figsize=(5.2, 4.4), dpi=110)
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.55")
+    extent = (grid.lo[0], grid.hi[0], grid.lo[1], grid.hi[1])
+    im = ax.imshow(img, origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
+    fig.colorbar(im, ax=ax, label=label)
+    for r in regions or []:
+        if hasattr(r, "lo"):
+            ax.add_patch(Rectangle(r.lo, r.hi[0] - r.lo[0], r.hi[1] - r.lo[1], fill=False, ec="red", lw=1.5))
+    for tr in trajectories or []:
+        tr = np.asarray(tr)
+        ax.plot(tr[:, 0], tr[:, 1], "-", color="white", lw=0.9, alpha=0.9)
+        ax.plot(tr[0, 0], tr[0, 1], "o", color="white", ms=3)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path

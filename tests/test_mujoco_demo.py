@@ -1,0 +1,49 @@
+import json
+
+import pytest
+
+from hlmdp.cli import main as cli_main
+
+KEYS = {"success", "steps", "seconds", "fidelity", "in_graph"}
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+
+
+def test_demo_cli_writes_the_summary(tmp_path, cache, capsys):
+    out = tmp_path / "demo"
+    rc = cli_main(
+        ["demo", "point_mass_open", "--out", str(out), "--quick", "--episodes", "6", "--K", "8",
+         "--max-steps", "60", "--no-video", "--quiet", "--seed", "3"]
+    )  # fmt: skip
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["executors"]) >= {"resample", "target", "replay"}
+    for m in [*s["executors"].values(), s["random"], s["composed"]]:
+        assert KEYS <= set(m)
+        assert 0 <= m["success"] <= 1
+    assert s["executors"]["resample"]["fidelity"] is None and s["random"]["fidelity"] is None
+    assert 0 <= s["executors"]["target"]["fidelity"] <= 1
+    g = s["graph"]
+    assert g["cells"] == 625 and g["build_s"] > 0 and g["solve_s"] > 0 and not g["from_cache"]
+    assert s["episodes"] == 6 and s["seeds"]["demo"] == 3
+    assert s["tasks"]["composition_max_rel_error"] < 1e-8  # z(q1 + q2) = z(q1) + z(q2)
+    assert s["executors"]["greedy"]["success"] >= s["random"]["success"]
+    assert (out / "heatmap_goal.png").exists() and (out / "heatmap_composed.png").exists()
+    table = capsys.readouterr().out
+    assert "greedy" in table and "composed" in table
+    # second run: the graph comes from the cache
+    cli_main(["demo", "point_mass_open", "--out", str(out), "--quick", "--episodes", "2", "--K", "4",
+              "--max-steps", "5", "--no-video", "--quiet"])  # fmt: skip
+    assert json.loads((out / "summary.json").read_text())["graph"]["from_cache"]
+
+
+def test_demo_rejects_unknown_tasks(tmp_path, cache):
+    from hlmdp.mujoco.demo import run_demo
+
+    with pytest.raises(ValueError, match="has no task 'nope'"):
+        run_demo("point_mass_open", tmp_path, quick=True, task="nope", video=False)
+    with pytest.raises(ValueError, match="composed_executor must be one of"):
+        run_demo("point_mass_open", tmp_path, quick=True, composed_executor="random", video=False)

@@ -1,0 +1,98 @@
+import numpy as np
+import pytest
+from mujoco_models import TINY, tiny_settings
+
+from hlmdp.mujoco.discretise import build_graph
+from hlmdp.mujoco.execute import EXECUTORS, _sample_rows, execute, predicted_steps, random_starts
+from hlmdp.mujoco.scenes import BoxRegion
+
+GOAL = BoxRegion((0.036, 0.036), (0.06, 0.06), "top-right cell")
+
+
+@pytest.fixture(scope="module")
+def setup():
+    g = build_graph(TINY, tiny_settings(samples=32), name="tiny", cache=False, nthread=1)
+    cells = g.region_cells(GOAL)
+    z = g.lmdp.solve(g.lmdp.goal(cells))
+    starts = random_starts(g, 12, exclude=GOAL, seed=3)
+    return g, cells, z, starts
+
+
+def test_region_cells_and_starts(setup):
+    g, cells, _, starts = setup
+    assert g.lmdp.coords[cells].tolist() == [[4, 4]]
+    assert not GOAL.contains(g.model, starts).any()
+    assert np.all(g.free.ravel()[g.flat[g.locate(starts)]])
+
+
+@pytest.mark.parametrize("executor", ["resample", "greedy", "target", "replay"])
+def test_executors_reach_the_goal_on_a_tiny_scene(setup, executor):
+    g, _, z, starts = setup
+    ep = execute(g, z, GOAL, starts, executor, K=8, max_steps=60, seed=0, nthread=1)
+    m = ep.metrics()
+    assert m["success"] >= 0.9, m
+    # success is judged on the true state: every successful episode ends inside the region
+    assert m["in_graph"] >= 0.9
+    if executor in ("target", "replay"):
+        assert m["fidelity"] is not None and m["fidelity"] >= 0.5
+    else:
+        assert m["fidelity"] is None
+    assert m["seconds"] == pytest.approx(m["steps"] * 25 * 0.02)
+
+
+def test_greedy_beats_random(setup):
+    g, cells, z, starts = setup
+    greedy = execute(g, z, GOAL, starts, "greedy", K=8, max_steps=60, seed=0, nthread=1).metrics()
+    rand = execute(g, None, GOAL, starts, "random", max_steps=60, seed=0, nthread=1).metrics()
+    assert greedy["success"] >= rand["success"]
+    steps_rand = rand["steps"] if rand["steps"] is not None else np.inf
+    assert greedy["steps"] < steps_rand
+    pred_u = predicted_steps(g, z, cells, g.locate(starts))
+    pred_p = predicted_steps(g, None, cells, g.locate(starts))
+    assert np.all(pred_u > 0) and np.all(pred_u < pred_p)
+
+
+def test_recorded_trajectories_end_in_the_goal(setup):
+    g, _, z, starts = setup
+    ep = execute(g, z, GOAL, starts, "greedy", K=8, max_steps=60, record=2, seed=0, nthread=1)
+    assert len(ep.trajectories) == 2
+    for i, tr in enumerate(ep.trajectories):
+        assert tr.shape == (ep.steps[i] * 25 + 1, 2)
+        np.testing.assert_allclose(tr[0], starts[i])
+        assert GOAL.contains(g.model, tr[-1:])[0] == ep.success[i]
+
+
+def test_execution_is_deterministic_under_a_seed(setup):
+    g, _, z, starts = setup
+    for ex in EXECUTORS:
+        a = execute(g, z, GOAL, starts, ex, K=4, max_steps=10, seed=5, nthread=2)
+        b = execute(g, z, GOAL, starts, ex, K=4, max_steps=10, seed=5, nthread=1)
+        np.testing.assert_array_equal(a.to_cell, b.to_cell)
+        np.testing.assert_array_equal(a.steps, b.steps)
+
+
+def test_sample_rows_follows_the_row_distribution():
+    import scipy.sparse as sp
+
+    U = sp.csr_matrix(np.array([[0.2, 0.8, 0.0], [0.0, 0.0, 1.0], [0.5, 0.25, 0.25]]))
+    rng = np.random.default_rng(0)
+    rows = np.repeat([0, 1, 2], 20000)
+    cols = _sample_rows(U, rows, rng)
+    freq = np.array([np.bincount(cols[rows == r], minlength=3) / 20000 for r in range(3)])
+    np.testing.assert_allclose(freq, U.toarray(), atol=0.01)
+
+
+def test_bad_arguments_raise(setup):
+    g, _, z, starts = setup
+    with pytest.raises(ValueError, match="unknown executor 'fast'"):
+        execute(g, z, GOAL, starts, "fast")
+    with pytest.raises(ValueError, match="needs the task's desirability z"):
+        execute(g, None, GOAL, starts, "greedy")
+    with pytest.raises(ValueError, match=r"z must have shape \(n_states=44,\)"):
+        execute(g, z[:10], GOAL, starts, "target")
+    with pytest.raises(ValueError, match=r"starts must have shape \(E, nq=2\)"):
+        execute(g, z, GOAL, np.zeros((3, 3)), "target")
+    with pytest.raises(ValueError, match="K must be an integer >= 1"):
+        execute(g, z, GOAL, starts, "resample", K=0)
+    with pytest.raises(ValueError, match="covers no free cell"):
+        g.region_cells(BoxRegion((1.0, 1.0), (2.0, 2.0)))
