@@ -281,21 +281,40 @@ def _which_goal(graph, ep, regions) -> dict:
 
 
 def _write_figures(out, graph, sc, tasks, z1, z_or, ep_goal, ep_comp, *, quick, video) -> dict:
-    from hlmdp.mujoco.render import floor_heat_model, gl_available, heatmap_png, render_frames, write_video
+    from hlmdp.mujoco.render import (
+        floor_heat_model,
+        gl_available,
+        heatmap_png,
+        render_frames,
+        workspace_png,
+        write_video,
+    )
     from hlmdp.mujoco.scenes import load_model, read_model
 
     files: dict[str, Any] = {}
     r1, r2 = sc.tasks[tasks[0]], sc.tasks[tasks[1]]
     n = graph.n
     point_mass = "point_mass" in sc.tags
+    import mujoco
+
+    m = graph.model
+    joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
     if graph.grid.d == 2:
-        regions = [r1] if point_mass else []
-        trajs = ep_goal.trajectories if point_mass else None
-        heatmap_png(graph, z1[:n], out / "heatmap_goal.png", title=f"{sc.name}: z of goal {tasks[0]!r}", regions=regions,
-                    trajectories=trajs)  # fmt: skip
-        heatmap_png(graph, z_or[:n], out / "heatmap_composed.png", title=f"z of {tasks[0]!r} OR {tasks[1]!r} (zero-shot)",
-                    regions=[r1, r2] if point_mass else [], trajectories=ep_comp.trajectories if point_mass else None)  # fmt: skip
+        axes = ("x (m)", "y (m)") if point_mass else (f"{joints[0]} (rad)", f"{joints[1]} (rad)")
+        heatmap_png(graph, z1[:n], out / "heatmap_goal.png", title=f"{sc.name}: z of goal {tasks[0]!r}",
+                    regions=[r1] if point_mass else [], trajectories=ep_goal.trajectories if point_mass else None,
+                    axes=axes)  # fmt: skip
+        heatmap_png(graph, z_or[:n], out / "heatmap_composed.png",
+                    title=f"z of {tasks[0]!r} OR {tasks[1]!r} (zero-shot)", regions=[r1, r2] if point_mass else [],
+                    trajectories=ep_comp.trajectories if point_mass else None, axes=axes)  # fmt: skip
         files["heatmaps"] = ["heatmap_goal.png", "heatmap_composed.png"]
+    if not point_mass:
+        workspace_png(
+            graph, z1[:n], out / "workspace_goal.png", regions=[r1], title=f"{sc.name}: z of {tasks[0]!r}"
+        )
+        workspace_png(graph, z_or[:n], out / "workspace_composed.png", regions=[r1, r2],
+                      title=f"{sc.name}: z of {tasks[0]!r} OR {tasks[1]!r}")  # fmt: skip
+        files.setdefault("heatmaps", []).extend(["workspace_goal.png", "workspace_composed.png"])
     if not video:
         return files
     ok, why = gl_available()

@@ -16,7 +16,7 @@ import numpy as np
 
 from hlmdp.utils import atomic_path
 
-__all__ = ["floor_heat_model", "gl_available", "heatmap_png", "render_frames", "write_video"]
+__all__ = ["floor_heat_model", "gl_available", "heatmap_png", "render_frames", "workspace_png", "write_video"]
 
 
 def gl_available() -> tuple[bool, str]:
@@ -183,6 +183,7 @@ def heatmap_png(
     trajectories: list[np.ndarray] | None = None,
     log: bool = True,
     label: str = "log10 z",
+    axes: tuple[str, str] = ("x (m)", "y (m)"),
 ) -> Path:
     """A 2-D heat-map of per-cell ``values`` ``(n,)`` over the grid (walls grey), with regions and paths.
 
@@ -219,6 +220,53 @@ def heatmap_png(
         tr = np.asarray(tr)
         ax.plot(tr[:, 0], tr[:, 1], "-", color="white", lw=0.9, alpha=0.9)
         ax.plot(tr[0, 0], tr[0, 1], "o", color="white", ms=3)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel(axes[0])
+    ax.set_ylabel(axes[1])
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+def workspace_png(
+    graph: Any,
+    values: np.ndarray,
+    path: str | os.PathLike,
+    *,
+    regions: list[Any] | None = None,
+    title: str = "",
+    body: str = "finger",
+) -> Path:
+    """Reacher heat-map on the fingertip workspace: each cell's centre fingertip, coloured by ``values``.
+
+    Where several cells put the fingertip at the same place (elbow up / down), the larger value is on top.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    from hlmdp.mujoco.scenes import fingertip
+
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != (graph.n,):
+        raise ValueError(f"values must have shape (n={graph.n},), got {v.shape}")
+    tip = fingertip(graph.model, graph.centres, body=body)
+    lv = np.log10(np.maximum(v, np.min(v[v > 0]) if (v > 0).any() else 1.0))
+    order = np.argsort(lv)
+    fig, ax = plt.subplots(figsize=(5.2, 4.4), dpi=110)
+    sc = ax.scatter(tip[order, 0], tip[order, 1], c=lv[order], s=6, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="log10 z")
+    for r in regions or []:
+        if hasattr(r, "pos"):
+            ax.add_patch(Circle(r.pos, r.radius, fill=False, ec="red", lw=1.5))
+    ax.set_aspect("equal")
+    ax.set_xlabel("fingertip x (m)")
+    ax.set_ylabel("fingertip y (m)")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     path = Path(path)

@@ -247,6 +247,7 @@ register(
         wrap=(True, False),
         hold=5,
         brake=30,
+        samples=128,
         tasks={
             "target": TargetRegion((0.1, 0.1), 0.05, label="target at (.1, .1), r .05"),
             "target_b": TargetRegion((-0.15, -0.05), 0.05, label="target at (-.15, -.05), r .05"),
