@@ -1,0 +1,519 @@
+"""Task bases and composition of the offline multitask LMDP (thesis chapter 3).
+
+A *task* is its exponentiated boundary reward ``q_B`` (``(n_boundary,)``). A *task library* (or basis) holds
+tasks as the columns of ``Q_B`` (``(n_boundary, n_tasks)``) next to their desirabilities ``Z``
+(``(n_interior, n_tasks)``, interior states only). Because the linear Bellman equation is linear in the
+boundary, ``q_B = Q_B w  =>  z_I = Z w`` (Eqn 3.2); for a task outside ``span(Q_B)`` the weights are found by
+least squares (Eqn 3.3) or by the ``Lambda``-weighted least squares of Eqn 3.6/3.7.
+
+Contents:
+
+* :class:`TaskBasis` -- the library (full singleton-goal basis, any subset of it, or distilled tasks) and
+  :meth:`TaskBasis.compose`, returning a :class:`Composition` (``z`` over all states, ``w``, ``error``).
+* :func:`implied_boundary_reward` -- ``z_B = N^{-1} (I - M) z_I`` for any interior desirability.
+* :func:`and_chain` -- greedy AND-chaining of goals (Sec. 3.4), batched over runs.
+* :func:`offline_mlmdp` -- the offline multitask agent of Alg. 1 over a sequence of tasks, built on the
+  batched :class:`hlmdp.agents.ZLearning`.
+
+Conventions are SPEC section 2: ``S = [I | B]``, ``P`` row-stochastic, ``M = diag(q_I) P_II``,
+``N = diag(q_I) P_IB``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.optimize as spo
+import scipy.sparse as sp
+
+from hlmdp import solvers
+from hlmdp.lmdp import LMDP
+from hlmdp.utils import as_generator
+
+__all__ = [
+    "ChainResult",
+    "Composition",
+    "MLMDPResult",
+    "TaskBasis",
+    "and_chain",
+    "implied_boundary_reward",
+    "offline_mlmdp",
+]
+
+COMPOSE_METHODS = ("lstsq", "lambda", "nnls")
+INITS = ("exact", "rollover", "reset")
+
+
+# ------------------------------------------------------------------------------ implied boundary reward
+def implied_boundary_reward(lm: LMDP, z_I: Any, *, method: str = "auto") -> np.ndarray:
+    """Boundary reward implied by an interior desirability: ``z_B = N^{-1} (I - M) z_I`` (Sec. 3.3).
+
+    ``N = diag(q_I) P_IB`` is ``(n_interior, n_boundary)`` and in general neither square nor invertible, so
+    the thesis' ``N^{-1}`` is read as follows:
+
+    * ``"exact"``: ``N`` must be square and diagonal -- true for shadow-boundary domains (appendix A.1),
+      where ``P_IB = alpha I`` up to row normalisation -- and ``z_B = (I - M) z_I / diag(N)`` exactly.
+      Then ``(I - M)^{-1} N z_B = z_I`` holds to round-off, even when ``z_I`` is not the desirability of any
+      non-negative task (a distilled NMF column): ``z_B`` may then have negative entries, which are kept
+      (they are what makes ``Lambda z_B = z_I``; clip them yourself if you need a valid task).
+    * ``"lstsq"``: minimum-norm least squares ``min ||N z_B - (I - M) z_I||``.
+    * ``"nnls"``: non-negative least squares (a valid task, at the price of ``Lambda z_B != z_I``).
+    * ``"auto"`` (default): ``"exact"`` when ``N`` is square diagonal with a non-zero diagonal, else ``"lstsq"``.
+
+    Args:
+        lm: the LMDP.
+        z_I: ``(n_interior,)`` or ``(n_interior, k)`` interior desirabilities.
+        method: ``"auto"``, ``"exact"``, ``"lstsq"`` or ``"nnls"``.
+
+    Returns:
+        ``z_B`` of shape ``(n_boundary,)`` or ``(n_boundary, k)``.
+    """
+    z = np.array(z_I, dtype=np.float64)
+    if z.ndim not in (1, 2) or z.shape[0] != lm.n_interior:
+        raise ValueError(
+            f"z_I must have shape ({lm.n_interior},) or ({lm.n_interior}, k) (interior states only), got {z.shape}"
+        )
+    if not np.all(np.isfinite(z)):
+        raise ValueError("z_I has a non-finite entry")
+    N = lm.N
+    diagonal = N.shape[0] == N.shape[1] and sp.triu(N, 1).nnz == 0 and sp.tril(N, -1).nnz == 0
+    d = N.diagonal() if diagonal else None
+    if method == "auto":
+        method = "exact" if diagonal and np.all(d != 0) else "lstsq"
+    rhs = z - lm.M @ z
+    if method == "exact":
+        if not diagonal:
+            raise ValueError(
+                f"method='exact' needs a square diagonal N (shadow boundaries); {lm.name} has N of shape "
+                f"{N.shape} with off-diagonal entries: use method='lstsq' or 'nnls'"
+            )
+        if np.any(d == 0):
+            s = int(np.flatnonzero(d == 0)[0])
+            raise ValueError(f"N[{s}, {s}] = 0: interior state {s} has no boundary exit, N is singular")
+        return rhs / (d[:, None] if rhs.ndim == 2 else d)
+    Nd = N.toarray()
+    if method == "lstsq":
+        return np.linalg.lstsq(Nd, rhs, rcond=None)[0]
+    if method == "nnls":
+        cols = rhs.reshape(lm.n_interior, -1)
+        out = np.column_stack([spo.nnls(Nd, c)[0] for c in cols.T])
+        return out[:, 0] if rhs.ndim == 1 else out
+    raise ValueError(f"method must be 'auto', 'exact', 'lstsq' or 'nnls', got {method!r}")
+
+
+# ------------------------------------------------------------------------------------- composition
+@dataclass(frozen=True)
+class Composition:
+    """Result of :meth:`TaskBasis.compose`.
+
+    Attributes:
+        z: ``(n_states,)`` composed desirability: interior ``Z w``, boundary the given ``q_B`` (in the
+            offline setting the task is known, Alg. 1 line 2).
+        w: ``(n_tasks,)`` library weights.
+        error: task-similarity error ``||Q_B w - q_B||_2`` (Sec. 3.3); 0 for an exact composition.
+        method: the method used.
+    """
+
+    z: np.ndarray
+    w: np.ndarray
+    error: float
+    method: str
+
+
+class TaskBasis:
+    """A task library: boundary rewards ``Q_B`` and interior desirabilities ``Z`` of the same tasks.
+
+    Args:
+        lm: the LMDP the tasks live on.
+        Z: ``(n_interior, n_tasks)`` interior desirabilities (column ``j`` solves task ``j``).
+        Q_B: ``(n_boundary, n_tasks)`` boundary rewards of the tasks.
+        names: optional task names.
+
+    Build one with :meth:`from_lmdp` (exact solutions of given tasks; all singleton goals by default),
+    :meth:`from_distilled` (NMF columns with their implied boundary rewards), :meth:`subset` or
+    :meth:`reweighted`. Arrays are copied and read-only.
+    """
+
+    def __init__(self, lm: LMDP, Z: Any, Q_B: Any, *, names: Sequence[str] | None = None) -> None:
+        Z = np.array(Z, dtype=np.float64)
+        Q_B = np.array(Q_B, dtype=np.float64)
+        if Z.ndim != 2 or Z.shape[0] != lm.n_interior:
+            raise ValueError(f"Z must have shape (n_interior={lm.n_interior}, n_tasks), got {Z.shape}")
+        if Q_B.ndim != 2 or Q_B.shape[0] != lm.n_boundary:
+            raise ValueError(f"Q_B must have shape (n_boundary={lm.n_boundary}, n_tasks), got {Q_B.shape}")
+        if Z.shape[1] != Q_B.shape[1]:
+            raise ValueError(
+                f"Z has {Z.shape[1]} tasks (columns) but Q_B has {Q_B.shape[1]}: they must match"
+            )
+        if Z.shape[1] == 0:
+            raise ValueError("a task basis needs at least one task (column)")
+        if not (np.all(np.isfinite(Z)) and np.all(np.isfinite(Q_B))):
+            raise ValueError("Z and Q_B must be finite")
+        if names is not None and len(names) != Z.shape[1]:
+            raise ValueError(f"names has {len(names)} entries for {Z.shape[1]} tasks")
+        Z.setflags(write=False)
+        Q_B.setflags(write=False)
+        self.lm = lm
+        self.Z = Z
+        self.Q_B = Q_B
+        self.names = list(names) if names is not None else None
+        self._lambda_Q: np.ndarray | None = None
+
+    def __repr__(self) -> str:
+        return f"TaskBasis({self.lm.name!r}, n_tasks={self.n_tasks})"
+
+    @property
+    def n_tasks(self) -> int:
+        """Number of library tasks (columns)."""
+        return self.Z.shape[1]
+
+    # ----------------------------------------------------------------------------- constructors
+    @classmethod
+    def from_lmdp(cls, lm: LMDP, tasks: Any = None) -> TaskBasis:
+        """Exact basis of an LMDP from one sparse factorisation of ``I - M``.
+
+        Args:
+            lm: the LMDP.
+            tasks: ``None`` -> every singleton-goal task (``Q_B = I``, one task per boundary state; for a
+                shadow-boundary domain task ``i`` is "reach interior state ``i``"); a 1-D sequence of ints
+                -> singleton goals at those *boundary* indices (= interior indices for shadow domains);
+                an ``(n_boundary, k)`` array -> those tasks as columns.
+
+        Raises:
+            ValueError: on a bad shape, a negative entry or a task without a reachable goal.
+        """
+        if tasks is None:
+            Q_B = np.eye(lm.n_boundary)
+        else:
+            arr = np.asarray(tasks)
+            if arr.ndim == 1 and np.issubdtype(arr.dtype, np.integer):
+                bad = (arr < 0) | (arr >= lm.n_boundary)
+                if bad.any():
+                    raise ValueError(
+                        f"task goal {int(arr[bad][0])} is out of range: boundary states are 0..{lm.n_boundary - 1}"
+                    )
+                Q_B = np.zeros((lm.n_boundary, arr.size))
+                Q_B[arr, np.arange(arr.size)] = 1.0
+            elif arr.ndim == 2:
+                Q_B = lm.check_task(arr)
+            else:
+                raise ValueError(
+                    f"tasks must be None, a 1-D sequence of boundary indices or an (n_boundary={lm.n_boundary}, k) "
+                    f"array, got shape {arr.shape} dtype {arr.dtype}"
+                )
+        Z = lm.solve(Q_B)[: lm.n_interior]
+        return cls(lm, Z, Q_B)
+
+    @classmethod
+    def from_distilled(cls, lm: LMDP, D: Any, *, method: str = "auto") -> TaskBasis:
+        """Library of distilled tasks: ``Z = D`` with ``Q_B`` the implied boundary rewards (Sec. 3.3).
+
+        Args:
+            lm: the LMDP.
+            D: ``(n_interior, k)`` distilled desirabilities (e.g. :attr:`hlmdp.subtasks.SubtaskNMF.D_`).
+            method: how ``N^{-1}`` is taken, see :func:`implied_boundary_reward`.
+        """
+        D = np.asarray(D, dtype=np.float64)
+        if D.ndim != 2:
+            raise ValueError(f"D must be (n_interior={lm.n_interior}, k), got shape {D.shape}")
+        return cls(lm, D, implied_boundary_reward(lm, D, method=method))
+
+    def subset(self, columns: Any) -> TaskBasis:
+        """The library restricted to some tasks (column indices or a boolean mask)."""
+        cols = np.arange(self.n_tasks)[np.asarray(columns)]
+        names = [self.names[i] for i in cols] if self.names is not None else None
+        return TaskBasis(self.lm, self.Z[:, cols], self.Q_B[:, cols], names=names)
+
+    def reweighted(self, weights: Any) -> TaskBasis:
+        """``Z diag(w)``, ``Q_B diag(w)``: the basis for a task distribution (Sec. 3.3, tilde Z).
+
+        A column weighted by how often its task is drawn; composition is unchanged (weights rescale), but a
+        factorisation of the reweighted ``Z`` spends its capacity on the frequent tasks.
+        """
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (self.n_tasks,):
+            raise ValueError(f"weights must have shape ({self.n_tasks},) (one per task), got {w.shape}")
+        if np.any(w < 0) or not np.all(np.isfinite(w)):
+            raise ValueError("weights must be finite and non-negative")
+        return TaskBasis(self.lm, self.Z * w, self.Q_B * w, names=self.names)
+
+    # ---------------------------------------------------------------------------------- compose
+    @property
+    def lambda_Q(self) -> np.ndarray:
+        """``Lambda Q_B = (I - M)^{-1} N Q_B`` (``(n_interior, n_tasks)``), cached.
+
+        Equal to ``Z`` when the library columns are exact solutions (and for distilled columns whose
+        ``Q_B`` came from the exact ``N^{-1}``).
+        """
+        if self._lambda_Q is None:
+            lu = solvers.factorise(self.lm)
+            self._lambda_Q = lu.solve(np.asarray(self.lm.N @ self.Q_B, dtype=np.float64))
+        return self._lambda_Q
+
+    def compose(self, q_B: Any, method: str = "lstsq") -> Composition:
+        """Compose a desirability for a task from the library (Eqn 3.2, 3.3, 3.6/3.7).
+
+        Args:
+            q_B: ``(n_boundary,)`` the new task.
+            method:
+                ``"lstsq"``: ``w = argmin ||Q_B w - q_B||_2`` (Eqn 3.3, Alg. 1 line 3; minimum-norm solution);
+                exact (``z = z*``) whenever ``q_B`` lies in ``span(Q_B)``.
+                ``"lambda"``: ``w = argmin ||Lambda q_B - Lambda Q_B w||_2`` (Eqn 3.6) with
+                ``Lambda = (I - M)^{-1} N``: the least-squares fit of the *interior* desirabilities. Eqn 3.7
+                writes the normal-equations solution as ``((Lambda Q)^T Lambda Q)^{-1} Lambda Q Lambda q``; its
+                second factor is missing a transpose (the dimensions do not match otherwise), so we solve the
+                same least-squares problem with ``lstsq`` (the pseudo-inverse, also valid when
+                ``Lambda Q_B`` is rank deficient). ``Lambda q_B = z*_I`` needs one solve with the cached LU.
+                ``"nnls"``: ``argmin ||Q_B w - q_B||`` over ``w >= 0`` (keeps ``z`` non-negative when the
+                library is non-negative).
+
+        Returns:
+            :class:`Composition` with ``z`` (interior ``Z w``, boundary ``q_B``), ``w`` and
+            ``error = ||Q_B w - q_B||``.
+        """
+        q_B = self.lm.check_task(q_B)
+        if q_B.ndim != 1:
+            raise ValueError(f"compose takes one task of shape ({self.lm.n_boundary},), got {q_B.shape}")
+        if method == "lstsq":
+            w = np.linalg.lstsq(self.Q_B, q_B, rcond=None)[0]
+        elif method == "lambda":
+            lu = solvers.factorise(self.lm)
+            target = lu.solve(np.asarray(self.lm.N @ q_B, dtype=np.float64))
+            w = np.linalg.lstsq(self.lambda_Q, target, rcond=None)[0]
+        elif method == "nnls":
+            w = spo.nnls(self.Q_B, q_B)[0]
+        else:
+            raise ValueError(f"method must be one of {COMPOSE_METHODS}, got {method!r}")
+        z = np.concatenate([self.Z @ w, q_B])
+        return Composition(z=z, w=w, error=float(np.linalg.norm(self.Q_B @ w - q_B)), method=method)
+
+
+# -------------------------------------------------------------------------------- AND-chaining
+@dataclass(frozen=True)
+class ChainResult:
+    """Result of :func:`and_chain`.
+
+    Attributes:
+        order: ``(runs, n_goals)`` goal indices in the order they were reached (-1 after the run stopped).
+        times: ``(runs, n_goals)`` step at which each of those goals was reached (-1 likewise).
+        steps: ``(runs,)`` total steps taken.
+        completed: ``(runs,)`` bool, every goal reached within ``max_steps``.
+        paths: ``(runs, max_steps + 1)`` interior state visited at each step (-1 after the run stopped).
+    """
+
+    order: np.ndarray
+    times: np.ndarray
+    steps: np.ndarray
+    completed: np.ndarray
+    paths: np.ndarray
+
+
+def and_chain(
+    basis: TaskBasis,
+    goals: Any,
+    start: Any,
+    *,
+    runs: int = 1,
+    max_steps: int = 1000,
+    seed: int | np.random.Generator | None = None,
+) -> ChainResult:
+    """Greedy AND-chaining of goals (Sec. 3.4): pursue the OR-composition of the remaining goals, drop a
+    goal once reached, and continue under the composition of the rest, until all are reached.
+
+    Each goal is a library task (a column of ``basis``); the composed desirability of the remaining set
+    ``R`` is ``sum_{j in R} Z[:, j]`` over the interior with boundary ``sum_{j in R} Q_B[:, j]``, sampled
+    through the controlled dynamics of Eqn 2.13. Entering a boundary state ends the current *leg*: goals
+    with ``Q_B[b, j] > 0`` at that boundary state ``b`` are dropped and the episode continues from the
+    interior state the agent was in when it entered ``b`` (for a shadow boundary, the state it shadows),
+    as Sec. 3.4's "continue the episode from the terminal state". Entering a boundary state that is no
+    remaining goal ends the run (incomplete). Runs are advanced together (vectorised over runs).
+
+    Args:
+        basis: the library.
+        goals: column indices of the goals to chain.
+        start: interior start state (int) or ``(runs,)`` start states.
+        runs: number of independent runs.
+        max_steps: step limit over the whole chain.
+        seed: int, Generator or None.
+
+    Returns:
+        :class:`ChainResult`.
+    """
+    lm = basis.lm
+    rng = as_generator(seed)
+    goals = np.atleast_1d(np.asarray(goals))
+    if goals.ndim != 1 or goals.size == 0 or not np.issubdtype(goals.dtype, np.integer):
+        raise ValueError(f"goals must be a non-empty 1-D sequence of library column indices, got {goals!r}")
+    if np.any((goals < 0) | (goals >= basis.n_tasks)) or len(set(goals.tolist())) != goals.size:
+        raise ValueError(
+            f"goals must be distinct library columns in 0..{basis.n_tasks - 1}, got {goals.tolist()}"
+        )
+    if runs < 1 or max_steps < 1:
+        raise ValueError(f"runs and max_steps must be >= 1, got runs={runs}, max_steps={max_steps}")
+    s = np.broadcast_to(np.asarray(start), (runs,)).astype(np.int64).copy()
+    if np.any((s < 0) | (s >= lm.n_interior)):
+        raise ValueError(f"start states must be interior states 0..{lm.n_interior - 1}")
+    G = goals.size
+    Zg = np.vstack([basis.Z[:, goals], basis.Q_B[:, goals]])  # (n_states, G)
+    if np.any(Zg < 0):
+        raise ValueError("AND-chaining needs non-negative library desirabilities (controlled dynamics)")
+    P = lm.P.toarray()
+    nI = lm.n_interior
+    remaining = np.ones((runs, G), dtype=bool)
+    alive = np.ones(runs, dtype=bool)
+    order = -np.ones((runs, G), dtype=np.int64)
+    times = -np.ones((runs, G), dtype=np.int64)
+    n_done = np.zeros(runs, dtype=np.int64)
+    steps = np.zeros(runs, dtype=np.int64)
+    paths = -np.ones((runs, max_steps + 1), dtype=np.int64)
+    paths[:, 0] = s
+    for t in range(1, max_steps + 1):
+        idx = np.flatnonzero(alive)
+        if idx.size == 0:
+            break
+        z = remaining[idx].astype(np.float64) @ Zg.T  # (r, n_states) composed desirability per run
+        u = P[s[idx]] * z
+        tot = u.sum(axis=1)
+        # no remaining goal reachable in one step with positive desirability: fall back to passive
+        u[tot <= 0] = P[s[idx[tot <= 0]]]
+        u /= u.sum(axis=1, keepdims=True)
+        nxt = (u.cumsum(axis=1) < rng.random((idx.size, 1))).sum(axis=1)
+        nxt = np.minimum(nxt, lm.n_states - 1)
+        steps[idx] = t
+        into_b = nxt >= nI
+        stay = ~into_b
+        s[idx[stay]] = nxt[stay]
+        for r_local in np.flatnonzero(into_b):  # boundary entries are rare events (at most G per run)
+            r = idx[r_local]
+            hit = remaining[r] & (Zg[nxt[r_local], :] > 0)
+            if not hit.any():
+                alive[r] = False
+                continue
+            for j in np.flatnonzero(hit):
+                order[r, n_done[r]] = goals[j]
+                times[r, n_done[r]] = t
+                n_done[r] += 1
+            remaining[r] &= ~hit
+            if not remaining[r].any():
+                alive[r] = False
+        paths[idx[alive[idx]], t] = s[idx[alive[idx]]]
+    return ChainResult(order=order, times=times, steps=steps, completed=n_done == G, paths=paths)
+
+
+# ------------------------------------------------------------------------------- offline MLMDP
+@dataclass(frozen=True)
+class MLMDPResult:
+    """Result of :func:`offline_mlmdp`.
+
+    Attributes:
+        steps: ``(runs, n_tasks * epochs)`` steps per episode, tasks concatenated in presentation order.
+        success: ``(runs, n_tasks * epochs)`` bool, episode ended in a goal boundary.
+        init_error: ``(runs, n_tasks)`` ``||z0_I - z*_I||_2`` of the initial estimate of each task.
+        task_error: ``(n_tasks,)`` task-similarity error ``||Q_B w - q_B||`` of the composition (NaN unless
+            ``init="exact"``).
+        z: ``(runs, n_states)`` final estimates.
+    """
+
+    steps: np.ndarray
+    success: np.ndarray
+    init_error: np.ndarray
+    task_error: np.ndarray
+    z: np.ndarray
+
+
+def offline_mlmdp(
+    lm: LMDP,
+    tasks: Any,
+    *,
+    init: str = "exact",
+    library: TaskBasis | None = None,
+    compose_method: str = "lstsq",
+    epochs: int = 500,
+    max_steps: int = 100,
+    runs: int = 1,
+    seed: int | np.random.Generator | None = None,
+    quiet: bool | None = None,
+    **agent_options: Any,
+) -> MLMDPResult:
+    """The offline multitask LMDP (Alg. 1) over a sequence of tasks, batched over ``runs``.
+
+    For each task in turn the agent is told ``q_B`` and initialises its estimate (A.3), then runs
+    ``epochs`` episodes of z-learning (at most ``max_steps`` steps each) with the learning rate reset to
+    ``alpha0`` (``hlmdp.agents.ZLearning.set_task``):
+
+    * ``init="exact"``: ``z0 = Z w`` with ``w`` from :meth:`TaskBasis.compose` on ``library`` (default: the
+      full singleton basis, so ``z0 = z*``; with a smaller / distilled library this is the inexact
+      initialisation of Eqn 3.3). Negative composed entries (possible with least squares) are clipped to
+      0 because the controlled dynamics need ``z >= 0``; the boundary entries are the known ``q_B``.
+    * ``init="rollover"``: keep the previous task's learned ``z`` (interior), with the new ``q_B`` as boundary
+      (ones for the first task, like reset).
+    * ``init="reset"``: ``z = 1`` at every state (A.2), the flat agent's blank slate (``set_task(q_B, None)``).
+
+    Args:
+        lm: the LMDP.
+        tasks: ``(n_boundary, n_tasks)`` array of tasks as columns, or a sequence of ``(n_boundary,)`` tasks,
+            in presentation order.
+        init: ``"exact"``, ``"rollover"`` or ``"reset"``.
+        library: task library for ``init="exact"``.
+        compose_method: ``"lstsq"`` (Alg. 1 line 3), ``"lambda"`` or ``"nnls"``.
+        epochs: episodes per task.
+        max_steps: step limit per episode.
+        runs: independent runs advanced together.
+        seed: int, Generator or None.
+        quiet: accepted for symmetry with experiments (the agent does not draw progress bars).
+        **agent_options: passed to :class:`hlmdp.agents.ZLearning` (``sampling``, ``weighted``, ``alpha0``,
+            ``decay``).
+
+    Returns:
+        :class:`MLMDPResult`.
+    """
+    from hlmdp.agents import ZLearning  # agents sit above tasks in the data flow; imported lazily
+
+    if init not in INITS:
+        raise ValueError(f"init must be one of {INITS}, got {init!r}")
+    if isinstance(tasks, np.ndarray) and tasks.ndim == 2:
+        Q = lm.check_task(tasks)
+    else:
+        cols = [lm.check_task(t) for t in tasks]
+        if not cols or any(c.ndim != 1 for c in cols):
+            raise ValueError(f"tasks must be a non-empty sequence of ({lm.n_boundary},) tasks")
+        Q = np.column_stack(cols)
+    if Q.ndim != 2 or Q.shape[1] == 0:
+        raise ValueError(f"tasks must be an (n_boundary={lm.n_boundary}, n_tasks) array, got shape {Q.shape}")
+    if epochs < 1 or max_steps < 1:
+        raise ValueError(f"epochs and max_steps must be >= 1, got {epochs}, {max_steps}")
+    if init == "exact" and library is None:
+        library = TaskBasis.from_lmdp(lm)
+    nI = lm.n_interior
+    z_star = lm.solve(Q)[:nI]  # (n_interior, n_tasks) for the initialisation errors
+    agent = ZLearning(lm, runs, seed=as_generator(seed), **agent_options)
+    steps, success = [], []
+    init_error = np.zeros((runs, Q.shape[1]))
+    task_error = np.full(Q.shape[1], np.nan)
+    for j in range(Q.shape[1]):
+        q_B = Q[:, j]
+        if init == "exact":
+            comp = library.compose(q_B, method=compose_method)
+            z0 = np.maximum(comp.z, 0.0)
+            task_error[j] = comp.error
+        elif init == "rollover" and j > 0:
+            z0 = np.array(agent.z, dtype=np.float64)
+            z0[:, nI:] = q_B
+        else:
+            z0 = None  # the flat agent's blank slate, z = 1 everywhere (A.2)
+        z0_I = np.ones(nI) if z0 is None else z0[..., :nI]
+        init_error[:, j] = np.linalg.norm(np.broadcast_to(z0_I, (runs, nI)) - z_star[:, j], axis=1)
+        agent.set_task(q_B, z0)
+        curves = agent.train(epochs, max_steps)
+        steps.append(np.asarray(curves.steps))
+        success.append(np.asarray(curves.success))
+    return MLMDPResult(
+        steps=np.concatenate(steps, axis=1),
+        success=np.concatenate(success, axis=1),
+        init_error=init_error,
+        task_error=task_error,
+        z=np.array(agent.z),
+    )
