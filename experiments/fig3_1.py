@@ -1,0 +1,116 @@
+"""Fig 3.1: compositional desirabilities in a 1-D corridor -- concurrent OR, weighted blends, drift.
+
+Settings: ``corridor(n)`` (SPEC section 6; shadow boundaries, ``alpha = 0.1``, ``r_I = -0.1``), two goals at
+the shadows of interior cells ``goals`` (0-based). Three panels, each computed by composition from the
+two single-goal solutions ``z1``, ``z2`` (:class:`hlmdp.tasks.TaskBasis`), and checked against a direct
+solve of the composed task:
+
+* *concurrent*: uniform dynamics, ``q_B = e_a + e_b`` so ``z = z1 + z2`` (OR);
+* *blends*: uniform dynamics, ``q_B = w1 e_a + w2 e_b`` for each ``(w1, w2)`` in ``weights``;
+* *drift*: the same blends under the thesis' left drift ``LEFT 6/9, STAY 2/9, RIGHT 1/9``
+  (``corridor(n, drift=THESIS_DRIFT)``).
+
+No learning, so no z-learning update is involved. Results per panel and blend: ``z`` (interior),
+``velocity`` (expected displacement ``E_u[s' - s]`` over interior successors under the optimal controlled
+dynamics, the policy's direction), ``split`` (the cell where the policy turns from heading to the left
+goal to heading to the right one, i.e. the first cell between the goals with velocity > 0) and
+``compose_error`` (max |composed z - directly solved z|).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from hlmdp.domains import THESIS_DRIFT, corridor
+from hlmdp.experiment import Experiment
+from hlmdp.tasks import TaskBasis
+
+
+def _velocity(lm, z) -> np.ndarray:
+    U = sp.csr_matrix(lm.controlled(z))[: lm.n_interior, : lm.n_interior].tocoo()
+    v = np.bincount(U.row, weights=U.data * (U.col - U.row), minlength=lm.n_interior)
+    return v
+
+
+def _panel(lm, goals, weights) -> list[dict]:
+    basis = TaskBasis.from_lmdp(lm, list(goals))
+    a, b = goals
+    out = []
+    for w in weights:
+        q_B = basis.Q_B @ np.asarray(w, dtype=np.float64)
+        comp = basis.compose(q_B)
+        z_direct = lm.solve(q_B)
+        v = _velocity(lm, comp.z)
+        between = np.arange(a + 1, b)
+        right = between[v[between] > 0]
+        out.append(
+            {
+                "weights": list(w),
+                "z": comp.z[: lm.n_interior],
+                "velocity": v,
+                "split": int(right[0]) if right.size else None,
+                "compose_error": float(np.max(np.abs(comp.z - z_direct))),
+            }
+        )
+    return out
+
+
+def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+    n = int(config["n"])
+    goals = tuple(int(g) for g in config["goals"])
+    if len(goals) != 2 or not 0 <= goals[0] < goals[1] < n:
+        raise ValueError(f"goals must be two increasing cells in 0..{n - 1}, got {goals}")
+    uniform = corridor(n)
+    drift = corridor(n, drift=THESIS_DRIFT)
+    weights = [tuple(w) for w in config["weights"]]
+    return {
+        "goals": list(goals),
+        "concurrent": _panel(uniform, goals, [(1.0, 1.0)]) + _panel(uniform, goals, [(1.0, 0.0), (0.0, 1.0)]),
+        "blends": _panel(uniform, goals, weights),
+        "drift": _panel(drift, goals, weights),
+        "drift_probs": list(THESIS_DRIFT),
+    }
+
+
+def plot(record: dict):
+    import matplotlib.pyplot as plt
+
+    res = record["results"]
+    fig, axes = plt.subplots(2, 3, figsize=(12, 5.5), sharex=True)
+    for col, key, title in (
+        (0, "concurrent", "Concurrent execution (uniform)"),
+        (1, "blends", "Linear composition (uniform)"),
+        (2, "drift", "Non-uniform dynamics (L 6/9, S 2/9, R 1/9)"),
+    ):
+        for entry in res[key]:
+            lab = "w=" + ",".join(f"{x:g}" for x in entry["weights"])
+            axes[0, col].plot(entry["z"], label=lab)
+            axes[1, col].plot(entry["velocity"], label=lab)
+        for g in res["goals"]:
+            axes[0, col].axvline(g, color="k", lw=0.5, ls=":")
+            axes[1, col].axvline(g, color="k", lw=0.5, ls=":")
+        axes[1, col].axhline(0, color="k", lw=0.5)
+        axes[0, col].set_title(title, fontsize=9)
+        axes[0, col].legend(fontsize=6)
+        axes[1, col].set_xlabel("corridor cell")
+    axes[0, 0].set_ylabel("desirability z")
+    axes[1, 0].set_ylabel("E[s' - s] under u")
+    fig.tight_layout()
+    return fig
+
+
+EXPERIMENT = Experiment(
+    id="fig3_1",
+    title="Corridor compositions: concurrent OR, weighted blends, drift",
+    thesis="Fig 3.1",
+    run=run,
+    plot=plot,
+    config={
+        "seeds": 1,
+        "n": 30,
+        "goals": [7, 22],
+        "weights": [[1.0, 1.0], [1.0, 0.5], [1.0, 0.2], [0.5, 1.0], [0.2, 1.0]],
+    },
+    quick={"n": 20, "goals": [4, 15]},
+)

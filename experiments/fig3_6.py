@@ -1,0 +1,100 @@
+"""Fig 3.6: reconstruction error of the four-rooms task basis against the number of subtasks k.
+
+Settings: four rooms (appendix A.1.1), full singleton basis ``Z`` (104 x 104). For each ``k`` in ``ks``,
+:class:`hlmdp.subtasks.SubtaskNMF` with the thesis' settings (generalised KL loss, multiplicative updates,
+``init="nndsvdar"``, ``random_state=0``, ``max_iter``). No learning (no z-learning update involved).
+
+Results: ``k``; ``recon_error`` (scikit-learn's ``reconstruction_err_`` = ``sqrt(2 D_KL)``),
+``kl_divergence`` (Eqn 3.11), ``frobenius``; ``n_iter``; the steps of the curve
+(:func:`hlmdp.subtasks.error_steps`: ranks whose gain beats both neighbours', most prominent first) and
+its knee; ``singular_values`` of ``Z``; ``gavish_donoho_threshold`` (``2.858 * median``) and
+``gavish_donoho_rank`` (count strictly above); ``spectrum_multiplets`` (exactly degenerate groups,
+``rtol=1e-6``) and ``spectrum_clusters`` (groups separated by relative gaps > ``cluster_rtol``);
+``monotone`` and the increases where it is not.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from hlmdp import subtasks as st
+from hlmdp.domains import four_rooms
+from hlmdp.experiment import Experiment
+from hlmdp.solvers import ConvergenceWarning
+from hlmdp.tasks import TaskBasis
+from hlmdp.utils import progress
+
+
+def fit_curve(Z: np.ndarray, ks, max_iter: int, quiet: bool) -> dict:
+    rec = {"k": [], "recon_error": [], "kl_divergence": [], "frobenius": [], "n_iter": []}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # max_iter=100 is the thesis' budget
+        for k in progress(ks, desc="NMF k", quiet=quiet):
+            m = st.SubtaskNMF(int(k), max_iter=max_iter).fit(Z)
+            rec["k"].append(int(k))
+            rec["recon_error"].append(m.reconstruction_err_)
+            rec["kl_divergence"].append(m.divergence_)
+            rec["frobenius"].append(m.frobenius_err_)
+            rec["n_iter"].append(m.n_iter_)
+    return rec
+
+
+def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+    lm = four_rooms()
+    Z = TaskBasis.from_lmdp(lm).Z
+    ks = list(range(int(config["k_min"]), int(config["k_max"]) + 1))
+    t0 = time.perf_counter()
+    out = fit_curve(Z, ks, int(config["max_iter"]), quiet)
+    out["fit_seconds"] = time.perf_counter() - t0
+    err = np.asarray(out["recon_error"])
+    s = np.linalg.svd(Z, compute_uv=False)
+    inc = np.flatnonzero(np.diff(err) > 0)
+    out.update(
+        steps=st.error_steps(ks, err),
+        knee=st.knee(ks, err),
+        gain=(-np.diff(err)).tolist(),
+        monotone=bool(inc.size == 0),
+        increases=[{"from_k": ks[i], "to_k": ks[i + 1], "by": float(err[i + 1] - err[i])} for i in inc],
+        singular_values=s,
+        gavish_donoho_threshold=st.gavish_donoho_threshold(Z),
+        gavish_donoho_rank=st.gavish_donoho_rank(Z),
+        spectrum_multiplets=st.spectrum_groups(s, rtol=1e-6),
+        spectrum_clusters={str(r): st.spectrum_groups(s, rtol=r) for r in config["cluster_rtol"]},
+    )
+    return out
+
+
+def plot(record: dict):
+    import matplotlib.pyplot as plt
+
+    r = record["results"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    axes[0].plot(r["k"], r["recon_error"], ".-", ms=3)
+    for k in r["steps"][:3]:
+        axes[0].axvline(k, color="r", lw=0.6, ls=":")
+    axes[0].set_xlabel("k (subtasks)")
+    axes[0].set_ylabel("reconstruction error sqrt(2 KL)")
+    axes[0].set_title(f"NMF of Z (steps at k = {r['steps'][:3]}, knee {r['knee']})", fontsize=9)
+    s = np.asarray(r["singular_values"])
+    axes[1].semilogy(np.arange(1, s.size + 1), s, ".", ms=4)
+    axes[1].axhline(r["gavish_donoho_threshold"], color="r", lw=0.8, label="2.858 median")
+    axes[1].set_xlabel("index")
+    axes[1].set_ylabel("singular value of Z")
+    axes[1].set_title(f"spectrum (Gavish-Donoho rank {r['gavish_donoho_rank']})", fontsize=9)
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+EXPERIMENT = Experiment(
+    id="fig3_6",
+    title="Reconstruction error of the four-rooms task basis vs number of subtasks",
+    thesis="Fig 3.6",
+    run=run,
+    plot=plot,
+    config={"seeds": 1, "k_min": 1, "k_max": 104, "max_iter": 100, "cluster_rtol": [0.05, 0.1, 0.15]},
+    quick={"k_max": 16},
+)
