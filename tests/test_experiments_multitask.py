@@ -5,7 +5,7 @@ import pytest
 
 from hlmdp.experiment import find_experiments, run_experiment
 
-IDS = ["fig3_1", "fig3_3", "fig3_5", "fig3_6", "fig3_7", "fig4_4", "fig5_2"]
+IDS = ["fig3_1", "fig3_3", "fig3_5", "fig3_6", "fig3_7", "fig4_4", "fig5_1", "fig5_2"]
 
 
 @pytest.fixture(scope="module")
@@ -46,5 +46,8 @@ def test_quick_smoke(experiments, exp_id, tmp_path):
     elif exp_id == "fig4_4":
         assert r["mean_d"][0] == pytest.approx(1.0)
         assert r["mean_d"][-1] < r["mean_d"][0]
+    elif exp_id == "fig5_1":
+        assert r["nested_rooms"]["4"]["blocks_covered"] == 4
+        assert r["taxi"]["5"]["labels_complete_D"]
     elif exp_id == "fig5_2":
         assert sorted(r["top_instability"]) == sorted(r["doorways"])
