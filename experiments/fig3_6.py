@@ -10,7 +10,8 @@ Results: ``k``; ``recon_error`` (scikit-learn's ``reconstruction_err_`` = ``sqrt
 its knee; ``singular_values`` of ``Z``; ``gavish_donoho_threshold`` (``2.858 * median``) and
 ``gavish_donoho_rank`` (count strictly above); ``spectrum_multiplets`` (exactly degenerate groups,
 ``rtol=1e-6``) and ``spectrum_clusters`` (groups separated by relative gaps > ``cluster_rtol``);
-``monotone`` and the increases where it is not.
+``monotone`` and the increases where it is not; ``check``: the curve for ``k <= check_k_max`` refitted with
+``check_max_iter`` and ``check_tol`` (scikit-learn's default ``tol=1e-4`` would stop the refit early; a sensitivity check of the thesis' 100-iteration budget).
 """
 
 from __future__ import annotations
@@ -28,12 +29,12 @@ from hlmdp.tasks import TaskBasis
 from hlmdp.utils import progress
 
 
-def fit_curve(Z: np.ndarray, ks, max_iter: int, quiet: bool) -> dict:
+def fit_curve(Z: np.ndarray, ks, max_iter: int, quiet: bool, **nmf_options) -> dict:
     rec = {"k": [], "recon_error": [], "kl_divergence": [], "frobenius": [], "n_iter": []}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # max_iter=100 is the thesis' budget
         for k in progress(ks, desc="NMF k", quiet=quiet):
-            m = st.SubtaskNMF(int(k), max_iter=max_iter).fit(Z)
+            m = st.SubtaskNMF(int(k), max_iter=max_iter, **nmf_options).fit(Z)
             rec["k"].append(int(k))
             rec["recon_error"].append(m.reconstruction_err_)
             rec["kl_divergence"].append(m.divergence_)
@@ -64,6 +65,21 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
         spectrum_multiplets=st.spectrum_groups(s, rtol=1e-6),
         spectrum_clusters={str(r): st.spectrum_groups(s, rtol=r) for r in config["cluster_rtol"]},
     )
+    if int(config["check_k_max"]) >= 3:
+        # Sensitivity: the same curve with a larger NMF budget, to tell steps of Z from unconverged fits.
+        kc = list(range(1, int(config["check_k_max"]) + 1))
+        chk = fit_curve(Z, kc, int(config["check_max_iter"]), quiet, tol=float(config["check_tol"]))
+        ec = np.asarray(chk["recon_error"])
+        out["check"] = {
+            "max_iter": int(config["check_max_iter"]),
+            "tol": float(config["check_tol"]),
+            "n_iter": chk["n_iter"],
+            "k": kc,
+            "recon_error": ec,
+            "gain": (-np.diff(ec)).tolist(),
+            "steps": st.error_steps(kc, ec),
+            "monotone": bool(np.all(np.diff(ec) <= 0)),
+        }
     return out
 
 
@@ -72,7 +88,12 @@ def plot(record: dict):
 
     r = record["results"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    axes[0].plot(r["k"], r["recon_error"], ".-", ms=3)
+    axes[0].plot(r["k"], r["recon_error"], ".-", ms=3, label=f"max_iter={record['config']['max_iter']}")
+    if "check" in r:
+        axes[0].plot(
+            r["check"]["k"], r["check"]["recon_error"], ".-", ms=3, label=f"max_iter={r['check']['max_iter']}"
+        )
+    axes[0].legend(fontsize=7)
     for k in r["steps"][:3]:
         axes[0].axvline(k, color="r", lw=0.6, ls=":")
     axes[0].set_xlabel("k (subtasks)")
@@ -95,6 +116,15 @@ EXPERIMENT = Experiment(
     thesis="Fig 3.6",
     run=run,
     plot=plot,
-    config={"seeds": 1, "k_min": 1, "k_max": 104, "max_iter": 100, "cluster_rtol": [0.05, 0.1, 0.15]},
-    quick={"k_max": 16},
+    config={
+        "seeds": 1,
+        "k_min": 1,
+        "k_max": 104,
+        "max_iter": 100,
+        "cluster_rtol": [0.05, 0.1, 0.15],
+        "check_k_max": 24,
+        "check_max_iter": 1000,
+        "check_tol": 1e-6,
+    },
+    quick={"k_max": 16, "check_k_max": 0},
 )
