@@ -10,8 +10,8 @@ decays with ``decay = 0.05`` (Eqn A.5).
 
 z-learning update: next states are drawn from the controlled dynamics of the current estimate
 (``sampling="controlled"``, Eqn 2.13 / Alg. 1 line 6) and the update ``z_s <- (1-a) z_s + a w q_s z_s'`` carries
-Todorov's importance weight ``w = p/u`` (``weighted=True``, the SPEC default). With ``literal=True`` the
-same agents are also run with the unweighted update of Alg. 1 (``w = 1``) and reported as ``curves_literal``.
+Todorov's importance weight ``w = p/u`` (config ``weighted=True``, the SPEC default). With ``literal=True``
+the same agents are also run with the unweighted update of Alg. 1 (``w = 1``), reported as ``curves_literal``.
 Entering a non-goal boundary counts as ``max_steps`` (appendix A.4).
 
 Results: ``curves[agent]`` (mean steps per epoch over all runs, length 4 x 500 = 2000) and ``sd[agent]``
@@ -104,8 +104,12 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
         t: float(hitting_times(lm.controlled(lm.solve(q)), lm.n_interior).mean())
         for t, q in zip(names, tasks, strict=True)
     }
-    out = _summaries(_agents(lm, tasks, config, seeds, weighted=True), names, epochs)
-    out["update"] = "controlled sampling, importance-weighted (SPEC default)"
+    if not isinstance(config["weighted"], bool) or not isinstance(config["literal"], bool):
+        raise ValueError("weighted and literal must be true or false")
+    out = _summaries(_agents(lm, tasks, config, seeds, weighted=config["weighted"]), names, epochs)
+    out["update"] = f"{config['sampling']} sampling, " + (
+        "importance-weighted (SPEC default)" if config["weighted"] else "literal Alg. 1 (unweighted)"
+    )
     out["optimal_steps"] = optimal
     out["tasks"] = names
     out["runs_total"] = int(config["runs"]) * len(seeds)
@@ -159,6 +163,7 @@ EXPERIMENT = Experiment(
         "epochs": 500,
         "max_steps": 100,
         "sampling": "controlled",
+        "weighted": True,
         "literal": True,
         "alpha0": 1.0,
         "decay": 0.05,

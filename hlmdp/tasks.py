@@ -328,7 +328,8 @@ def and_chain(
     through the controlled dynamics of Eqn 2.13. Entering a boundary state ends the current *leg*: goals
     with ``Q_B[b, j] > 0`` at that boundary state ``b`` are dropped and the episode continues from the
     interior state the agent was in when it entered ``b`` (for a shadow boundary, the state it shadows),
-    as Sec. 3.4's "continue the episode from the terminal state". Entering a boundary state that is no
+    as Sec. 3.4's "continue the episode from the terminal state". Sampling uses the dense ``P`` (fine for
+    the thesis grids, ``O(n_states^2)`` memory). Entering a boundary state that is no
     remaining goal ends the run (incomplete). Runs are advanced together (vectorised over runs).
 
     Args:
@@ -463,7 +464,7 @@ def offline_mlmdp(
         max_steps: step limit per episode.
         runs: independent runs advanced together.
         seed: int, Generator or None.
-        quiet: accepted for symmetry with experiments (the agent does not draw progress bars).
+        quiet: no progress bar per task (default True).
         **agent_options: passed to :class:`hlmdp.agents.ZLearning` (``sampling``, ``weighted``, ``alpha0``,
             ``decay``).
 
@@ -507,7 +508,7 @@ def offline_mlmdp(
         z0_I = np.ones(nI) if z0 is None else z0[..., :nI]
         init_error[:, j] = np.linalg.norm(np.broadcast_to(z0_I, (runs, nI)) - z_star[:, j], axis=1)
         agent.set_task(q_B, z0)
-        curves = agent.train(epochs, max_steps)
+        curves = agent.train(epochs, max_steps, quiet=True if quiet is None else quiet)
         steps.append(np.asarray(curves.steps))
         success.append(np.asarray(curves.success))
     return MLMDPResult(
