@@ -67,15 +67,28 @@ def evaluate(
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive int, got {episodes!r}")
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if isinstance(seeds, int | np.integer) and not isinstance(seeds, bool):
+        seed_list = list(range(int(seeds)))
+    else:
+        seed_list = [int(s) for s in seeds]
     if not seed_list:
         raise ValueError("at least one seed is needed")
+    if min(seed_list) < 0:
+        raise ValueError(f"seeds must be >= 0, got {min(seed_list)}")
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+    ):
+        raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
     env, owned = _make_env(env, env_kwargs)
     table = {m: np.zeros((len(seed_list), episodes)) for m in METRICS}
     bar = progress(total=len(seed_list) * episodes, desc="evaluate", quiet=quiet)
     try:
         for i, seed in enumerate(seed_list):
-            pol = policy(env, seed) if _is_factory(policy) else policy
+            if _is_factory(policy):
+                env.reset(seed=seed, options=options)  # the factory sees the task it will be scored on
+                pol = policy(env, seed)
+            else:
+                pol = policy
             pol.reset(seed=seed)
             env.action_space.seed(seed)
             for e in range(episodes):
@@ -138,6 +151,7 @@ def _policy_factory(name: str, env_id: str, train_episodes: int) -> Callable[[An
         return lambda env, seed: policies.RandomPolicy(env.action_space)
     if name == "qlearning":
         return lambda env, seed: policies.QLearningPolicy.train(env, episodes=train_episodes, seed=seed)
+    # the env already holds the evaluation task (evaluate resets it with the options first)
     return lambda env, seed: policies.LMDPPolicy.for_env(env, seed=seed)
 
 

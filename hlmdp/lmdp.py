@@ -29,6 +29,8 @@ __all__ = ["LMDP", "check_lmdp"]
 
 
 def _as_csr(P: Any) -> sp.csr_matrix:
+    if np.iscomplexobj(P.data if sp.issparse(P) else np.asarray(P)):
+        raise TypeError("P must be real: transition probabilities have no imaginary part")
     if sp.issparse(P):
         P = sp.csr_matrix(P, dtype=np.float64, copy=True)
     else:
@@ -48,10 +50,13 @@ def check_lmdp(P: sp.csr_matrix, q: np.ndarray, n_interior: int) -> None:
     """Validate the parts of an LMDP; raise ``ValueError`` naming the first offending row or state.
 
     Args:
-        P: ``(n_states, n_states)`` CSR passive dynamics, interior states first.
+        P: ``(n_states, n_states)`` passive dynamics (CSR, other sparse, or dense), interior states first.
         q: ``(n_states,)`` exponentiated rewards.
         n_interior: number of interior states.
     """
+    if not sp.isspmatrix_csr(P):
+        P = _as_csr(P)
+    q = np.asarray(q, dtype=np.float64)
     n_rows, n_cols = P.shape
     if n_rows != n_cols:
         raise ValueError(f"P must be square (n_states, n_states), got shape {P.shape}")

@@ -43,18 +43,32 @@ class ActionMDP:
     def __post_init__(self) -> None:
         if not self.T:
             raise ValueError("an ActionMDP needs at least one action")
-        n = self.T[0].shape[0]
-        for a, Ta in enumerate(self.T):
+        if len(self.actions) != len(self.T):
+            raise ValueError(f"{len(self.actions)} action names for {len(self.T)} actions")
+        T = tuple(sp.csr_matrix(Ta, dtype=np.float64) for Ta in self.T)
+        object.__setattr__(self, "T", T)
+        n = T[0].shape[0]
+        for a, Ta in enumerate(T):
             if Ta.shape != (n, n):
                 raise ValueError(f"T[{a}] has shape {Ta.shape}, expected ({n}, {n})")
+            if not np.all(np.isfinite(Ta.data)) or np.any(Ta.data < 0):
+                bad = np.flatnonzero(~np.isfinite(Ta.data) | (Ta.data < 0))[0]
+                s = int(np.searchsorted(Ta.indptr, bad, side="right") - 1)
+                raise ValueError(f"row {s} of T[{a}] ({self.actions[a]}) has a negative or non-finite entry")
             sums = np.asarray(Ta.sum(axis=1)).ravel()
             if np.any(np.abs(sums - 1) > 1e-9):
                 s = int(np.flatnonzero(np.abs(sums - 1) > 1e-9)[0])
                 raise ValueError(f"row {s} of T[{a}] ({self.actions[a]}) sums to {sums[s]:.6g}, not 1")
-        if self.reward.shape != (n, len(self.T)):
-            raise ValueError(f"reward must have shape ({n}, {len(self.T)}), got {self.reward.shape}")
-        if len(self.actions) != len(self.T):
-            raise ValueError(f"{len(self.actions)} action names for {len(self.T)} actions")
+        reward = np.array(self.reward, dtype=np.float64)
+        if reward.shape != (n, len(T)):
+            raise ValueError(f"reward must have shape ({n}, {len(T)}), got {reward.shape}")
+        if not np.all(np.isfinite(reward)) or np.any(reward > 0):
+            s, a = (int(i) for i in np.argwhere(~np.isfinite(reward) | (reward > 0))[0])
+            raise ValueError(
+                f"reward[{s}, {a}] = {reward[s, a]} must be finite and <= 0 (costs, SPEC section 2)"
+            )
+        reward.setflags(write=False)
+        object.__setattr__(self, "reward", reward)
 
     @property
     def n_states(self) -> int:

@@ -9,8 +9,8 @@ Backends:
 
 Work functions must be pure and importable (module-level): they receive plain data (configs, seeds,
 XML strings), never live ``MjModel`` objects, and their results depend only on their arguments, so a
-map gives the same numbers, bit for bit, on every backend. Workers pin BLAS/OpenMP (and so MuJoCo's
-rollout pools sized from them) to one thread when several share a machine.
+map gives the same numbers, bit for bit, on every backend. Workers pin BLAS/OpenMP (threadpoolctl) and
+MuJoCo's rollout threads (``HLMDP_THREADS=1``) to one thread when several share a machine.
 
 :func:`sweep` runs a grid of named cells and writes one JSON file per cell as it finishes, skipping
 cells already written, so an interrupted sweep resumes where it stopped.
@@ -35,8 +35,19 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "H
 
 
 def _pin_threads() -> None:
+    """Worker initialiser: one thread for BLAS/OpenMP (threadpoolctl: the libraries are already loaded
+    in a forked worker, so environment variables alone would come too late) and for MuJoCo's rollout
+    pools (``HLMDP_THREADS``, read by :func:`hlmdp.utils.mujoco_threads`)."""
     for var in _THREAD_VARS:
         os.environ[var] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except (
+        ImportError
+    ):  # threadpoolctl comes with scikit-learn; without it the env vars still apply to new libraries
+        pass
 
 
 def _check(backend: str, workers: int | None) -> None:
@@ -151,6 +162,12 @@ def _map_dask(fn, items, workers, address, done) -> None:
             cluster.close()
 
 
+def _roundtrip(obj: Any) -> Any:
+    from hlmdp.utils import to_jsonable
+
+    return json.loads(json.dumps(to_jsonable(obj)))
+
+
 def _run_cell(args: tuple[Callable[[dict], Any], dict]) -> Any:
     fn, config = args
     return fn(config)
@@ -168,8 +185,9 @@ def sweep(
 ) -> dict[str, Any]:
     """Run ``fn(config)`` for every named cell, writing ``out/<name>.json`` as each finishes.
 
-    Cells whose JSON already exists (a finished cell: files are written atomically) are skipped and
-    loaded, so re-running an interrupted sweep resumes it. Returns ``{name: result}`` for all cells.
+    Cells whose JSON already exists with the same config (a finished cell: files are written atomically)
+    are skipped and loaded, so re-running an interrupted sweep resumes it; a cell whose config changed is
+    run again. Returns ``{name: result}`` for all cells, as JSON types (lists, floats, ``"inf"``).
     """
     _check(backend, workers)
     out = Path(out)
@@ -183,16 +201,18 @@ def sweep(
         path = out / f"{name}.json"
         if path.exists():
             try:
-                results[name] = json.loads(path.read_text())["result"]
-                continue
-            except (json.JSONDecodeError, KeyError):
+                stored = json.loads(path.read_text())
+                if stored["config"] == _roundtrip(cells[name]):  # a changed config is a new cell
+                    results[name] = stored["result"]
+                    continue
+            except (json.JSONDecodeError, KeyError, TypeError):
                 pass  # unreadable: run it again
         todo.append(name)
 
     def save(i: int, r: Any) -> None:
         name = todo[i]
         write_json(out / f"{name}.json", {"cell": name, "config": cells[name], "result": r})
-        results[name] = r
+        results[name] = _roundtrip(r)  # fresh and resumed results have the same (JSON) types
 
     map(
         _run_cell,

@@ -18,6 +18,13 @@ from hlmdp.utils import as_generator
 __all__ = ["LMDPPolicy", "QLearningPolicy", "RandomPolicy"]
 
 
+def _state(obs: Any, n: int) -> int:
+    s = int(obs)
+    if not 0 <= s < n:
+        raise ValueError(f"observation {s} is not a state of this policy (states 0..{n - 1})")
+    return s
+
+
 class RandomPolicy:
     """Uniformly random actions from ``action_space`` (seeded through :meth:`reset`)."""
 
@@ -48,7 +55,11 @@ class QLearningPolicy:
         seed: int | np.random.Generator | None = None,
     ) -> None:
         self.Q = np.array(Q, dtype=np.float64)
+        if self.Q.ndim != 2:
+            raise ValueError(f"Q must be (n_states, n_actions), got shape {self.Q.shape}")
         self.counts = np.ones(self.Q.shape, dtype=np.int64) if counts is None else np.asarray(counts)
+        if self.counts.shape != self.Q.shape:
+            raise ValueError(f"counts must have Q's shape {self.Q.shape}, got {self.counts.shape}")
         self.rng = as_generator(seed)
         self.curve: np.ndarray | None = None
 
@@ -62,7 +73,7 @@ class QLearningPolicy:
         An untried action keeps its optimistic initial value ``q0``; acting on that illusion after
         training would loop (e.g. bumping a wall forever), so the greedy choice only trusts tried actions.
         """
-        s = int(obs)
+        s = _state(obs, self.Q.shape[0])
         q = np.where(self.counts[s] > 0, self.Q[s], -np.inf) if self.counts[s].any() else self.Q[s]
         best = np.flatnonzero(q == q.max())
         return int(best[self.rng.integers(best.size)])
@@ -96,6 +107,14 @@ class QLearningPolicy:
             raise TypeError("tabular Q-learning needs Discrete observation and action spaces")
         if not 0 <= epsilon <= 1:
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
+        if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+            raise ValueError(f"episodes must be a positive int, got {episodes!r}")
+        if not 0 < alpha0 <= 1:
+            raise ValueError(f"alpha0 must be in (0, 1], got {alpha0}")
+        if not (np.isfinite(decay) and decay >= 0):
+            raise ValueError(f"decay must be >= 0, got {decay}")
+        if not 0 <= gamma <= 1:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
         rng = as_generator(seed)
         nS, nA = int(env.observation_space.n), int(env.action_space.n)
         Q = np.full((nS, nA), 0.0 if q0 is None else float(q0))
@@ -171,7 +190,7 @@ class LMDPPolicy:
             self.rng = as_generator(seed)
 
     def act(self, obs: Any) -> int:
-        c = self._cdf[int(obs)]
+        c = self._cdf[_state(obs, self._cdf.shape[0])]
         return int(min(np.searchsorted(c, self.rng.random() * c[-1], side="right"), c.size - 1))
 
     @classmethod
@@ -209,8 +228,8 @@ class LMDPPolicy:
             u = e.unwrapped
             if not isinstance(u, GridEnv):
                 raise ValueError(f"LMDPPolicy.for_env supports the grid envs so far, not {type(u).__name__}")
-            if options:
-                u.reset(seed=0, options=options)
+            if options and {"goals", "goal_states", "destination"} & set(options):
+                u._set_task(dict(options))  # the task only: the caller's env keeps its RNG state
             goals, mdp = np.array(u.goal_states), u.mdp
             if model == "thesis":
                 lm = u.lmdp

@@ -46,8 +46,53 @@ class ConvergenceWarning(UserWarning):
     """An iterative solver reached ``max_iter`` before its tolerance."""
 
 
+def _check_leaky(lm) -> None:
+    """Every interior state must reach a state that leaks (a cost or an exit), else ``rho(M) = 1``.
+
+    A closed class of interior states with ``q_I = 1`` and no exit makes ``I - M`` singular: no solver's
+    answer means anything there. Checked once per LMDP (graph search on the support of ``M``).
+    """
+    if getattr(lm, "_leaky_ok", False):
+        return
+    M = lm.M
+    nI = lm.n_interior
+    leak = np.asarray(M.sum(axis=1)).ravel() < 1.0 - 1e-12
+    if not leak.all():
+        coo = M.tocoo()
+        src = np.flatnonzero(leak)
+        rows = np.concatenate([coo.col, np.full(src.size, nI)])  # reversed edges j -> i, super-node -> leaks
+        cols = np.concatenate([coo.row, src])
+        G = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(nI + 1, nI + 1))
+        reached = np.zeros(nI + 1, dtype=bool)
+        reached[csgraph.breadth_first_order(G, nI, directed=True, return_predecessors=False)] = True
+        if not reached[:nI].all():
+            s = int(np.flatnonzero(~reached[:nI])[0])
+            raise ValueError(
+                f"I - M is singular for {lm.name}: interior state {s} lies in a closed class with q_I = 1 and no "
+                f"exit, so it never leaves the interior at no cost. Give those states a cost (q_I < 1) or an exit"
+            )
+    lm._leaky_ok = True
+
+
+def _start(lm, z0: Any, b: np.ndarray) -> np.ndarray:
+    if z0 is None:
+        return np.ones_like(b)
+    z0 = np.array(z0, dtype=np.float64)
+    if z0.shape[0] not in (lm.n_interior, lm.n_states) or z0.shape[1:] != b.shape[1:]:
+        raise ValueError(
+            f"z0 must have {lm.n_interior} (interior) or {lm.n_states} (all) rows matching q_B's columns, got {z0.shape}"
+        )
+    return z0[: lm.n_interior].copy()
+
+
+def _check_iters(max_iter: int) -> None:
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
+        raise ValueError(f"max_iter must be a positive int, got {max_iter!r}")
+
+
 def _prepare(lm, q_B: Any) -> np.ndarray:
     q_B = lm.check_task(q_B)
+    _check_leaky(lm)
     reach = lm.N @ q_B
     if reach.ndim == 1:
         reach = reach[:, None]
@@ -105,9 +150,10 @@ def power_iteration(
     Stops when the largest change is below ``tol * max|z|``. Warns (``ConvergenceWarning``) at ``max_iter``.
     With ``return_history`` also returns the list of iterates ``z_I`` (including ``z0``).
     """
+    _check_iters(max_iter)
     q_B = _prepare(lm, q_B)
     b = lm.N @ q_B
-    z = np.ones_like(b) if z0 is None else np.array(z0, dtype=np.float64)[: lm.n_interior].copy()
+    z = _start(lm, z0, b)
     history = [z.copy()] if return_history else None
     M = lm.M
     for _ in range(max_iter):
@@ -141,15 +187,27 @@ def inverse_power_iteration(
     With the block form ``G P = [[M, N], [0, I]]`` one inverse step maps ``[z_I, q_B]`` to
     ``[(delta I - M)^{-1} (z_I + N q_B / (delta - 1)), q_B / (delta - 1)]``; rescaling by ``delta - 1``
     keeps the boundary at ``q_B``, so each step is ``z_I <- (delta I - M)^{-1} ((delta - 1) z_I + N q_B)``.
-    Its error contracts by about ``(1 - delta) / (1 - rho(M))`` per step.
+    The error is multiplied by ``(delta - 1)(delta I - M)^{-1}`` each step, i.e. it contracts by
+    ``max_mu |1 - delta| / |delta - mu|`` over the eigenvalues ``mu`` of ``M``. That is below 1 for every
+    ``mu`` when ``delta > (1 + ||M||_inf) / 2`` (Gershgorin); smaller shifts can diverge and are refused.
     """
     if not 0.0 < delta <= 1.0:
         raise ValueError(f"delta must be in (0, 1] (the target eigenvalue is 1), got {delta}")
+    _check_iters(max_iter)
     q_B = _prepare(lm, q_B)
+    bound = float(np.max(np.asarray(abs(lm.M).sum(axis=1)))) if lm.n_interior else 0.0
+    if delta <= (1.0 + bound) / 2.0:
+        raise ValueError(
+            f"delta = {delta} is too far from 1 for {lm.name}: inverse power iteration converges for "
+            f"delta > (1 + ||M||_inf) / 2 = {(1 + bound) / 2:.6g}; the default is 1 - 1e-6"
+        )
     b = lm.N @ q_B
     A = (delta * sp.identity(lm.n_interior, format="csc") - lm.M).tocsc()
-    lu = spla.splu(A)
-    z = np.ones_like(b) if z0 is None else np.array(z0, dtype=np.float64)[: lm.n_interior].copy()
+    try:
+        lu = spla.splu(A)
+    except RuntimeError as err:
+        raise ValueError(f"delta I - M is singular for {lm.name} at delta = {delta}") from err
+    z = _start(lm, z0, b)
     history = [z.copy()] if return_history else None
     for _ in range(max_iter):
         z_new = lu.solve((delta - 1.0) * z + b)
@@ -201,6 +259,7 @@ def log_solve(lm, q_B: Any, *, tol: float = 1e-8, max_iter: int = 200) -> np.nda
     ``(I - W) dx = G(x) - x`` with ``W`` the current controlled interior dynamics (entries in [0, 1]),
     so nothing underflows however small ``z`` is. States that cannot reach a goal get ``-inf``.
     """
+    _check_iters(max_iter)
     q_B = _prepare(lm, q_B)
     if q_B.ndim != 1:
         raise ValueError("log_solve takes one task q_B of shape (n_boundary,)")
@@ -340,12 +399,21 @@ def hitting_times(U: sp.spmatrix, n_interior: int) -> np.ndarray:
 
 
 # ------------------------------------------------------- eigenvectors of stochastic matrices (Fig 4.3)
+def _start_distribution(x0: Any, n: int) -> np.ndarray:
+    x = np.asarray(x0, dtype=np.float64)
+    if x.shape != (n,) or np.any(x < 0) or not np.isfinite(x).all() or x.sum() <= 0:
+        raise ValueError(
+            f"x0 must be a non-negative (n={n},) vector with a positive sum, got shape {x.shape}"
+        )
+    return x / x.sum()
+
+
 def stationary_power(P: np.ndarray, x0: np.ndarray, n_iter: int) -> np.ndarray:
     """Power iteration ``x <- x P`` for the stationary distribution of row-stochastic ``P``.
 
     Returns the ``(n_iter + 1, n)`` iterates (including ``x0``), each normalised to sum 1.
     """
-    x = np.asarray(x0, dtype=np.float64) / np.sum(x0)
+    x = _start_distribution(x0, P.shape[0])
     out = [x]
     for _ in range(n_iter):
         x = x @ P
@@ -365,7 +433,7 @@ def stationary_inverse_power(
 
     n = P.shape[0]
     lu = sla.lu_factor((delta * np.eye(n) - P).T)
-    x = np.asarray(x0, dtype=np.float64) / np.sum(x0)
+    x = _start_distribution(x0, n)
     out = [x]
     for _ in range(n_iter):
         x = sla.lu_solve(lu, x)

@@ -18,6 +18,7 @@ __all__ = [
     "as_generator",
     "atomic_path",
     "ensure_gl_backend",
+    "mujoco_threads",
     "progress",
     "quiet_default",
     "smooth",
@@ -140,3 +141,18 @@ def ensure_gl_backend() -> str:
         os.environ["MUJOCO_GL"] = "osmesa" if ctypes.util.find_library("OSMesa") else "egl"
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     return os.environ["MUJOCO_GL"]
+
+
+def mujoco_threads(default: int = 2) -> int:
+    """Threads for MuJoCo rollout pools: ``$HLMDP_THREADS`` (set to 1 in parallel workers), else
+    ``min(default, cpu_count)``."""
+    env = os.environ.get("HLMDP_THREADS")
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            raise ValueError(f"HLMDP_THREADS must be a positive integer, got {env!r}") from None
+        if n < 1:
+            raise ValueError(f"HLMDP_THREADS must be a positive integer, got {env!r}")
+        return n
+    return max(1, min(default, os.cpu_count() or 1))

@@ -68,3 +68,19 @@ def test_registry():
     assert make("ring", n=10).n_interior == 10
     with pytest.raises(ValueError, match="unknown domain 'mars'"):
         make("mars")
+
+
+def test_builders_refuse_non_stochastic_inputs_and_tiny_rings():
+    import scipy.sparse as sp
+
+    from hlmdp.domains import grid_passive, with_shadow_boundaries
+
+    with pytest.raises(ValueError, match="row 0 of P_II sums to 2"):
+        with_shadow_boundaries(sp.csr_matrix(np.array([[1.0, 1.0], [0.5, 0.5]])))
+    with pytest.raises(ValueError, match="probs must be 5"):
+        grid_passive(np.ones((2, 2), bool), probs=[0.5] * 5)
+    with pytest.raises(ValueError, match=r"a ring \(four distinct tasks Q1..Q4\) needs n >= 4"):
+        ring(3)
+    assert [ring(8).meta["tasks"][k] for k in ("Q1", "Q2", "Q3", "Q4")] == [1, 3, 5, 7]
+    with pytest.raises(TypeError, match="n must be an int"):
+        corridor(2.5)

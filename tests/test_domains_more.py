@@ -241,3 +241,22 @@ def test_action_mdps_match_the_lmdps(name):
         np.testing.assert_array_equal(mdp.coords, lm.coords)
     with pytest.raises(ValueError, match="unknown MDP domain"):
         make_mdp("mars")
+
+
+def test_action_mdp_refuses_bad_transitions_and_rewards():
+    import numpy as np
+    import pytest
+    import scipy.sparse as sp
+
+    from hlmdp.mdp import ActionMDP
+
+    T = (sp.csr_matrix(np.array([[1.5, -0.5], [0.0, 1.0]])),)
+    with pytest.raises(ValueError, match=r"row 0 of T\[0\] \(a\) has a negative"):
+        ActionMDP(T, np.zeros((2, 1)), ("a",))
+    T = (sp.csr_matrix(np.eye(2)),)
+    with pytest.raises(ValueError, match=r"reward\[1, 0\] = 0.5 must be finite and <= 0"):
+        ActionMDP(T, [[0.0], [0.5]], ("a",))
+    with pytest.raises(ValueError, match="1 action names for 2 actions"):
+        ActionMDP(T * 2, np.zeros((2, 2)), ("a",))
+    m = ActionMDP(T, [[-1.0], [-1.0]], ("a",))  # a list reward is accepted and stored read-only
+    assert m.reward.flags.writeable is False

@@ -91,3 +91,36 @@ def test_lmdp_policy_in_grid_env_matches_its_own_prediction():
     assert rnd["steps"]["mean"] > res["steps"]["mean"]
     with pytest.raises(ValueError, match="model must be"):
         LMDPPolicy.for_env("hlmdp/FourRooms-v0", model="magic")
+
+
+def test_factory_sees_the_evaluation_task_from_the_first_seed():
+    import hlmdp  # noqa: F401
+    from hlmdp.policies import LMDPPolicy
+
+    res = evaluate(
+        "hlmdp/FourRooms-v0",
+        lambda env, seed: LMDPPolicy.for_env(env, seed=seed),
+        episodes=10,
+        seeds=3,
+        options={"goals": [(0, 0)]},
+        quiet=True,
+    )
+    assert res["success"]["per_seed"].tolist() == [1.0, 1.0, 1.0]
+
+
+def test_policy_and_harness_validation():
+    env = Line()
+    with pytest.raises(ValueError, match="seeds must be >= 0"):
+        evaluate(env, RandomPolicy(env.action_space), seeds=[-1])
+    with pytest.raises(ValueError, match="max_steps must be a positive int"):
+        evaluate(env, RandomPolicy(env.action_space), max_steps=0)
+    assert evaluate(env, RandomPolicy(env.action_space), episodes=1, seeds=np.int64(2), quiet=True)[
+        "seeds"
+    ] == [0, 1]
+    with pytest.raises(ValueError, match="episodes must be a positive int"):
+        QLearningPolicy.train(env, episodes=-1)
+    with pytest.raises(ValueError, match="gamma must be in"):
+        QLearningPolicy.train(env, episodes=1, gamma=3)
+    q = QLearningPolicy.train(env, episodes=2, seed=0)
+    with pytest.raises(ValueError, match="observation 500 is not a state"):
+        q.act(500)

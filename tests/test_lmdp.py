@@ -129,3 +129,14 @@ def test_cell_index():
     np.testing.assert_array_equal(lm.cell_index([(1, 2), (0, 0)]), [4, 0])
     with pytest.raises(ValueError, match=r"cell \(0, 2\) is not a free"):
         lm.cell_index([(0, 2)])
+
+
+def test_check_lmdp_accepts_dense_and_lists_and_refuses_complex():
+    from hlmdp import check_lmdp
+
+    P, q = tiny()
+    check_lmdp(P, list(q), 2)  # dense P, list q: validated, no crash
+    with pytest.raises(ValueError, match="row 0 of P sums"):
+        check_lmdp(P * 0.5, q, 2)
+    with pytest.raises(TypeError, match="P must be real"):
+        LMDP(P.astype(complex), q, 2)

@@ -98,3 +98,25 @@ def test_sweep_resumes_after_kill(tmp_path):
     assert new_calls == 8 - len(finished)  # finished cells were skipped
     rec = json.loads((out / "c0.json").read_text())
     assert rec["result"] == 0 and rec["config"]["i"] == 0
+
+
+def _double(config):
+    return {"v": np.array([np.inf, config["x"] * 2.0])}
+
+
+def test_sweep_reruns_changed_cells_and_returns_json_types(tmp_path):
+    a = parallel.sweep(_double, {"a": {"x": 1}}, tmp_path, quiet=True)
+    b = parallel.sweep(_double, {"a": {"x": 1}}, tmp_path, quiet=True)  # resumed
+    assert a == b == {"a": {"v": ["inf", 2.0]}}
+    c = parallel.sweep(_double, {"a": {"x": 5}}, tmp_path, quiet=True)  # config changed: run again
+    assert c == {"a": {"v": ["inf", 10.0]}}
+
+
+def _blas_threads(_):
+    from threadpoolctl import threadpool_info
+
+    return sorted({d["num_threads"] for d in threadpool_info()})
+
+
+def test_process_workers_pin_blas_to_one_thread():
+    assert parallel.map(_blas_threads, [0, 1], backend="process", workers=2, quiet=True) == [[1], [1]]

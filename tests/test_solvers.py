@@ -177,3 +177,29 @@ def test_stationary_power_methods():
     np.testing.assert_allclose(direct[-1], pi, atol=1e-12)
     np.testing.assert_allclose(inverse[1], pi, atol=1e-6)  # one step: error x ~(1 - delta)
     np.testing.assert_allclose(inverse[2], pi, atol=1e-12)
+
+
+def test_closed_zero_cost_class_refused_by_every_solver():
+    # interior state 1 loops on itself at no cost and never exits: rho(M) = 1
+    P = np.array([[0.5, 0.0, 0.5], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    lm = LMDP(P, [0.9, 1.0, 0.0], 2)
+    for method in ("direct", "power", "inverse_power"):
+        with pytest.raises(ValueError, match="interior state 1 lies in a closed class"):
+            lm.solve(np.array([1.0]), method=method)
+    with pytest.raises(ValueError, match="closed class"):
+        lm.log_solve(np.array([1.0]))
+
+
+def test_inverse_power_refuses_divergent_shift_and_bad_start():
+    lm = four_rooms()
+    q_B = lm.goal([0])
+    with pytest.raises(ValueError, match=r"delta = 0.9 is too far from 1"):
+        lm.solve(q_B, method="inverse_power", delta=0.9)
+    z = lm.solve(q_B, method="inverse_power", delta=0.95)  # inside the Gershgorin bound: converges
+    assert lm.residual(z, q_B) < 1e-10
+    with pytest.raises(ValueError, match="z0 must have 104"):
+        lm.solve(q_B, method="power", z0=np.ones(5))
+    with pytest.raises(ValueError, match="max_iter must be a positive int"):
+        lm.solve(q_B, method="power", max_iter=0)
+    with pytest.raises(ValueError, match="x0 must be a non-negative"):
+        solvers.stationary_power(np.eye(3), np.zeros(3), 2)

@@ -50,6 +50,8 @@ def learning_rate(epoch: Any, alpha0: float = 1.0, decay: float = 0.05) -> Any:
         The rate, a float for a scalar ``epoch``, else an array of ``epoch``'s shape.
     """
     e = np.asarray(epoch, dtype=np.float64)
+    if not np.all(np.isfinite(e)) or not (np.isfinite(alpha0) and np.isfinite(decay)):
+        raise ValueError(f"epoch, alpha0 and decay must be finite, got {epoch}, {alpha0}, {decay}")
     if np.any(e < 0):
         raise ValueError(f"epoch must be >= 0 (counted from the task start), got {epoch}")
     out = alpha0 / (1.0 + decay * e)

@@ -37,6 +37,17 @@ def with_shadow_boundaries(
         raise ValueError(f"cost must be >= 0 (r_I = -cost <= 0), got {cost}")
     P_II = sp.csr_matrix(P_II, dtype=np.float64)
     n = P_II.shape[0]
+    if P_II.shape != (n, n):
+        raise ValueError(f"P_II must be square, got shape {P_II.shape}")
+    sums = np.asarray(P_II.sum(axis=1)).ravel()
+    if np.any(np.abs(sums - 1) > 1e-9) or np.any(P_II.data < 0):
+        row = int(
+            np.flatnonzero((np.abs(sums - 1) > 1e-9) | (np.asarray((P_II < 0).sum(axis=1)).ravel() > 0))[0]
+        )
+        raise ValueError(
+            f"row {row} of P_II sums to {sums[row]:.12g} or has a negative entry; P_II must be row-stochastic "
+            f"(P[s, s'] = p(s' | s)) before the shadow exits are added"
+        )
     top = sp.hstack([P_II, alpha * sp.identity(n)])
     top = sp.diags(1.0 / np.asarray(top.sum(axis=1)).ravel()) @ top
     P = sp.vstack([top, sp.hstack([sp.csr_matrix((n, n)), sp.identity(n)])]).tocsr()
@@ -80,6 +91,10 @@ def grid_passive(
     index = -np.ones(free.shape, dtype=np.int64)
     index[free] = np.arange(n)
     probs = np.full(len(moves), 1.0 / len(moves)) if probs is None else np.asarray(probs, dtype=np.float64)
+    if probs.shape != (len(moves),) or np.any(probs < 0) or abs(probs.sum() - 1) > 1e-9:
+        raise ValueError(
+            f"probs must be {len(moves)} non-negative action probabilities summing to 1, got {probs}"
+        )
     rows, cols, vals = [], [], []
     H, W = free.shape
     for (dr, dc), p in zip(moves, probs, strict=True):
