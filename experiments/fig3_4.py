@@ -19,6 +19,12 @@ i.i.d. uniform [0, 1) per state and per run, rescaled to the Euclidean norm of `
   a boundary state and observes ``q_B``. Every unknown non-goal boundary is found by entering it, which
   costs a failed episode counted as ``max_steps`` (A.4), so mean steps saturate near ``max_steps``.
 
+Note on the weighted update: when next states are drawn from ``u ∝ p z`` with the *same* ``z`` that is
+being learned, the importance-weighted target ``w q z(s') = q sum_k p_k z_k`` does not depend on the drawn
+``s'``: each update is an exact Bellman backup at the visited state (it uses the known ``p`` through the
+weight). Trajectories are random, estimates carry no sampling noise. The literal update
+(``weighted=False``) is a genuine stochastic approximation, biased towards ``z``'s peaks.
+
 The reported error is normalised: ``init_error = ||z* - z0||_2 / ||z*||_2`` (over all states).
 
 Results: ``init_error`` and ``mean_steps`` (one value per run, seeds concatenated; a non-goal boundary or a
