@@ -1,7 +1,8 @@
 """Evaluation harness: run a policy for N episodes over seeds in a gymnasium environment.
 
 A *policy* is any object with ``reset(seed=None)`` and ``act(obs) -> action`` (see :mod:`hlmdp.policies`).
-For every seed the environment and the policy are seeded with that seed (episode ``e`` of seed ``s``
+A policy may also have ``new_episode()``, called after every ``env.reset`` (e.g. to restart the
+MuJoCo LMDP policy's macro-step schedule). For every seed the environment and the policy are seeded with that seed (episode ``e`` of seed ``s``
 resets the env with seed ``s * 100_003 + e``), so the same seeds give the same numbers. Success is
 ``info["success"]`` when the env reports it (hlmdp envs, the dm_control adapter), else ``terminated``.
 
@@ -80,6 +81,8 @@ def evaluate(
             env.action_space.seed(seed)
             for e in range(episodes):
                 obs, info = env.reset(seed=seed * 100_003 + e, options=options)
+                if hasattr(pol, "new_episode"):  # e.g. restart a macro-step schedule
+                    pol.new_episode()
                 total, steps, success = 0.0, 0, False
                 while True:
                     obs, reward, terminated, truncated, info = env.step(pol.act(obs))

@@ -3,7 +3,11 @@
 * :class:`RandomPolicy`: uniform over the action space.
 * :class:`QLearningPolicy`: tabular Q-learning trained through the env API only (Discrete observations).
 * :class:`LMDPPolicy`: the LMDP controller; ``LMDPPolicy.for_env(env_id, **options)`` builds it for a
-  registered id (grid: controlled transitions mapped to action probabilities; MuJoCo: an executor).
+  registered id (grid: controlled transitions mapped to action probabilities; MuJoCo and dm_control's
+  reacher: a :class:`MuJoCoLMDPPolicy`, an executor of the cell graph acting from the observation).
+
+Every policy may also have ``new_episode()``, which :func:`hlmdp.evaluate.evaluate` calls before each
+episode (the MuJoCo policy restarts its macro-step schedule there).
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import scipy.sparse as sp
 
 from hlmdp.utils import as_generator
 
-__all__ = ["LMDPPolicy", "QLearningPolicy", "RandomPolicy"]
+__all__ = ["LMDPPolicy", "MuJoCoLMDPPolicy", "QLearningPolicy", "RandomPolicy"]
 
 
 class RandomPolicy:
@@ -183,11 +187,16 @@ class LMDPPolicy:
         temperature: float | None = None,
         options: dict | None = None,
         seed: Any = None,
-    ) -> LMDPPolicy:
+        **mujoco: Any,
+    ) -> LMDPPolicy | MuJoCoLMDPPolicy:
         """The LMDP policy for a registered id (or env instance) and task.
 
+        For the MuJoCo envs (``hlmdp/PointMass*``, ``hlmdp/Reacher*``) and dm_control's reacher
+        (``hlmdp/DMC-reacher-*``) this returns a :class:`MuJoCoLMDPPolicy` (see
+        :meth:`MuJoCoLMDPPolicy.for_env`; its keyword options pass through ``**mujoco``).
+
         Args:
-            env: an id such as ``"hlmdp/FourRooms-v0"`` or a grid env instance.
+            env: an id such as ``"hlmdp/FourRooms-v0"`` or an env instance.
             model: ``"thesis"`` -- the domain's shadow-boundary LMDP (appendix A.1) with the env's goal
                 cells as the task; ``"embedded"`` -- Todorov's embedding of the env's action MDP with the
                 goal states absorbing (:func:`hlmdp.embedding.embed`).
@@ -195,20 +204,32 @@ class LMDPPolicy:
                 admissible one).
             options: the task, as for ``env.reset(options=...)`` (e.g. ``{"goals": [(0, 0)]}``).
             seed: the policy's own random stream.
+            **mujoco: MuJoCo envs only: ``executor``, ``K``, ``min_count``, ``radius``, graph overrides
+                ``graph_overrides`` (see :meth:`MuJoCoLMDPPolicy.for_env`).
         """
         import gymnasium as gym
 
         from hlmdp.embedding import action_policy, embed, max_temperature
+        from hlmdp.envs.dm_control_env import DMControlEnv
         from hlmdp.envs.grid import GridEnv
+        from hlmdp.envs.mujoco_env import MuJoCoEnv
 
-        if model not in ("thesis", "embedded"):
-            raise ValueError(f"model must be 'thesis' or 'embedded', got {model!r}")
         owned = isinstance(env, str)
         e = gym.make(env) if owned else env
         try:
             u = e.unwrapped
+            if isinstance(u, MuJoCoEnv | DMControlEnv):
+                if model != "thesis" or temperature is not None:
+                    raise ValueError(
+                        "the MuJoCo LMDP policy takes no model / temperature (the graph is the model)"
+                    )
+                return MuJoCoLMDPPolicy.for_env(u, options=options, seed=seed, **mujoco)
+            if mujoco:
+                raise ValueError(f"options {sorted(mujoco)} apply to the MuJoCo envs only")
+            if model not in ("thesis", "embedded"):
+                raise ValueError(f"model must be 'thesis' or 'embedded', got {model!r}")
             if not isinstance(u, GridEnv):
-                raise ValueError(f"LMDPPolicy.for_env supports the grid envs so far, not {type(u).__name__}")
+                raise ValueError(f"LMDPPolicy.for_env does not support {type(u).__name__} envs")
             if options:
                 u.reset(seed=0, options=options)
             goals, mdp = np.array(u.goal_states), u.mdp
@@ -248,3 +269,249 @@ class LMDPPolicy:
             success += x[goal].sum()
             x[goal] = 0.0
         return float(success), float(steps)
+
+
+class MuJoCoLMDPPolicy:
+    """The LMDP controller of a MuJoCo scene, acting from the observation alone (one env step at a time).
+
+    It holds the scene's cell graph (:func:`hlmdp.mujoco.discretise.discretise`, cached on disk), the task's
+    desirability ``z`` and its own copy of the model. It keeps its own macro-step schedule: at a macro-step
+    boundary it chooses a control from the observation, holds it for ``hold`` physics steps, then applies
+    zero control for ``brake`` steps, and chooses again (on a macro-step env, ``macro=True``, every step is a
+    boundary and the env does the holding and braking). The choice follows the executors of
+    :mod:`hlmdp.mujoco.execute`, from the observed ``qpos`` / ``qvel`` instead of the simulator's state:
+
+    * ``"greedy"`` (default): simulate ``K`` uniformly random controls one macro-step ahead from the observed
+      state (the policy's own model; deterministic physics) and take the one landing in the cell of highest
+      ``z`` among the well-sampled successors of the current cell (``counts >= min_count``; all samples
+      if none is).
+    * ``"resample"``: as greedy, but draw the sample with probability proportional to ``z`` of its landing cell.
+    * ``"target"``: draw the next cell from ``u(.|s)`` and apply the stored graph control whose recorded
+      displacement, added to the observed position, ends nearest that cell's centre (no look-ahead).
+
+    Tasks: a fixed goal region (point mass), or, for reachers (``reacher=True``), the target read from the
+    last two observation entries: the goal cells are the joint-space cells whose fingertip can lie within
+    ``radius`` of it (:class:`hlmdp.mujoco.scenes.TargetRegion`), solved zero-shot on the graph (one
+    back-substitution with the LMDP's cached factorisation per new target; ``z`` is linear in the goal
+    indicator, so this is the composition of the per-cell task basis).
+
+    Args:
+        graph: the scene's :class:`~hlmdp.mujoco.discretise.CellGraph`.
+        region: the fixed goal region (point mass); None for reachers.
+        reacher: read the target from the observation.
+        radius: target radius (reachers).
+        macro: the env's steps are macro-steps.
+        executor: ``"greedy"``, ``"resample"`` or ``"target"``.
+        K: sampled controls per choice (greedy / resample).
+        min_count: graph count of a well-sampled successor (greedy).
+        seed: the policy's own random stream (sampled controls, cell draws).
+    """
+
+    EXECUTORS = ("greedy", "resample", "target")
+
+    def __init__(
+        self,
+        graph: Any,
+        *,
+        region: Any = None,
+        reacher: bool = False,
+        radius: float = 0.05,
+        macro: bool = False,
+        executor: str = "greedy",
+        K: int = 16,
+        min_count: int = 2,
+        seed: Any = None,
+    ) -> None:
+        if executor not in self.EXECUTORS:
+            raise ValueError(f"unknown executor {executor!r}; choose one of {', '.join(self.EXECUTORS)}")
+        for name, v in (("K", K), ("min_count", min_count)):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if not reacher and region is None:
+            raise ValueError(
+                "a goal region is needed (or reacher=True to read the target from the observation)"
+            )
+        if reacher and not radius > 0:
+            raise ValueError(f"radius must be > 0, got {radius!r}")
+        self.graph = graph
+        self.model = graph.model
+        self.nq = graph.grid.d
+        self.n_obs = 2 * self.nq + (2 if reacher else 0)
+        self.reacher, self.radius, self.macro = bool(reacher), float(radius), bool(macro)
+        self.executor, self.K, self.min_count = executor, int(K), int(min_count)
+        self.hold, self.brake = graph.settings.hold, graph.settings.brake
+        self.ctrlrange = np.array(self.model.actuator_ctrlrange, dtype=np.float64)
+        self.region = region
+        self._z: dict[tuple, np.ndarray] = {}
+        self._U: dict[tuple, Any] = {}
+        self._counts = graph.counts.tocsr()
+        self._sim = None
+        self._task_key: tuple | None = None
+        self.rng = as_generator(seed)
+        self.new_episode()
+
+    # ------------------------------------------------------------------------------------ build
+    @classmethod
+    def for_env(
+        cls,
+        env: Any,
+        *,
+        options: dict | None = None,
+        seed: Any = None,
+        executor: str = "greedy",
+        K: int = 16,
+        min_count: int = 2,
+        radius: float | None = None,
+        graph_overrides: dict | None = None,
+        quiet: bool | None = None,
+    ) -> MuJoCoLMDPPolicy:
+        """The policy for a :class:`~hlmdp.envs.mujoco_env.MuJoCoEnv` or dm_control's reacher (an id or env).
+
+        Args:
+            env: an id (``"hlmdp/PointMassFourRoomsMacro-v0"``, ``"hlmdp/DMC-reacher-easy-v0"``) or env.
+            options: the task, as for ``env.reset(options=...)`` (applied to ``env`` with ``reset(seed=0)``);
+                not allowed for dm_control (its task is its own).
+            seed: the policy's random stream.
+            executor, K, min_count: see the class.
+            radius: reacher target radius; default the env's (dm_control: the target geom's size).
+            graph_overrides: discretisation setting overrides (e.g. ``{"samples": 32}``).
+            quiet: silence the graph-building progress bar.
+
+        dm_control's reacher is the arm of ``reacher2`` (same physics); the policy runs on its
+        ``obs_layout="hlmdp"`` observations, one physics step per env step.
+        """
+        import gymnasium as gym
+
+        from hlmdp.envs.dm_control_env import DMControlEnv
+        from hlmdp.envs.mujoco_env import MuJoCoEnv
+        from hlmdp.mujoco.discretise import discretise
+
+        owned = isinstance(env, str)
+        e = gym.make(env) if owned else env
+        try:
+            u = e.unwrapped
+            if isinstance(u, MuJoCoEnv):
+                if options:
+                    u.reset(seed=0, options=options)
+                scene, macro, reacher = u.scene_name, u.macro, u.kind == "reacher"
+                region = None if reacher else u.region
+                r = u.radius if radius is None else radius
+            elif isinstance(u, DMControlEnv):
+                if u.domain != "reacher" or u.obs_layout != "hlmdp":
+                    raise ValueError(
+                        "the MuJoCo LMDP policy runs on dm_control's reacher with obs_layout='hlmdp' only "
+                        f"(got {u.domain}, obs_layout={u.obs_layout!r})"
+                    )
+                if options:
+                    raise ValueError("dm_control tasks take no options: the suite draws the target")
+                phys = u.physics
+                if abs(u._env.control_timestep() - phys.model.opt.timestep) > 1e-12:
+                    raise ValueError("the policy needs one physics step per env step")
+                scene, macro, reacher, region = "reacher2", False, True, None
+                r = float(phys.named.model.geom_size["target", 0]) if radius is None else radius
+            else:
+                raise ValueError(f"not a MuJoCo env: {type(u).__name__}")
+            graph = discretise(scene, quiet=quiet, **(graph_overrides or {}))
+            return cls(
+                graph, region=region, reacher=reacher, radius=r, macro=macro, executor=executor, K=K,
+                min_count=min_count, seed=seed,
+            )  # fmt: skip
+        finally:
+            if owned:
+                e.close()
+
+    # ------------------------------------------------------------------------------------ acting
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self.rng = as_generator(seed)
+        self.new_episode()
+
+    def new_episode(self) -> None:
+        """Restart the macro-step schedule (the next :meth:`act` chooses a new control)."""
+        self._k = 0
+        self._ctrl = np.zeros(len(self.ctrlrange))
+
+    def close(self) -> None:
+        if self._sim is not None:
+            self._sim.close()
+            self._sim = None
+
+    def desirability(self, target: Any = None) -> np.ndarray:
+        """``(n_states,)`` ``z`` of the task (reachers: of the target ``(x, y)``), solved once and cached."""
+        from hlmdp.mujoco.scenes import TargetRegion
+
+        if self.reacher:
+            if target is None:
+                raise ValueError("a reacher policy needs the target (x, y)")
+            xy = np.asarray(target, dtype=np.float64).reshape(2)
+            key = (round(float(xy[0]), 9), round(float(xy[1]), 9))
+            region = TargetRegion(key, self.radius)
+        else:
+            key, region = ("fixed",), self.region
+        if key not in self._z:
+            if len(self._z) > 256:  # many random targets: keep the cache bounded
+                self._z.clear()
+                self._U.clear()
+            lm = self.graph.lmdp
+            self._z[key] = lm.solve(lm.goal(self.graph.region_cells(region)))
+        self._task_key = key
+        return self._z[key]
+
+    def act(self, obs: Any) -> np.ndarray:
+        """The control for this env step, ``(nu,)`` float32, from the observation alone."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape != (self.n_obs,):
+            raise ValueError(f"observation must have shape ({self.n_obs},), got {obs.shape}")
+        prev = self._task_key
+        z = self.desirability(obs[2 * self.nq :] if self.reacher else None)
+        if self.reacher and prev is not None and self._task_key != prev:
+            self.new_episode()  # a new target means a new episode: restart the schedule
+        if self.macro:
+            return self._choose(obs, z).astype(np.float32)
+        k = self._k
+        self._k = (k + 1) % (self.hold + self.brake)
+        if k == 0:
+            self._ctrl = self._choose(obs, z)
+        return (self._ctrl if k < self.hold else np.zeros_like(self._ctrl)).astype(np.float32)
+
+    def _choose(self, obs: np.ndarray, z: np.ndarray) -> np.ndarray:
+        from hlmdp.mujoco.discretise import Simulator
+        from hlmdp.mujoco.execute import _interior_u, _pick_in_groups, _sample_rows
+
+        g, n, nq = self.graph, self.graph.n, self.nq
+        qpos, qvel = obs[:nq], obs[nq : 2 * nq]
+        s = g.locate(qpos[None])
+        lo, hi = self.ctrlrange[:, 0], self.ctrlrange[:, 1]
+        if self.executor == "target":
+            key = self._task_key
+            if key not in self._U:
+                self._U[key] = _interior_u(g, z)
+            c_next = _sample_rows(self._U[key], s, self.rng)
+            a, b = g.group(s, c_next)
+            S = g.samples
+            goal = g.centres[c_next]
+            disp = g.grid.delta(S["end"], S["start"])
+
+            def score(idx):
+                land = qpos[None, None, :] + disp[idx]
+                return np.linalg.norm(g.grid.delta(land, goal[:, None, :]) / g.grid.width, axis=2)
+
+            return np.array(S["ctrl"][_pick_in_groups(a, b, score)][0], dtype=np.float64)
+        if self._sim is None:
+            self._sim = Simulator(self.model, nthread=1)
+        sim, K = self._sim, self.K
+        state = sim.states_at(qpos[None])
+        state[:, sim.qvel] = qvel
+        ck = self.rng.uniform(lo, hi, size=(K, len(lo)))
+        final = sim.macro(np.repeat(state, K, axis=0), ck, self.hold, self.brake)
+        land = g.locate(final[:, sim.qpos])
+        w = z[:n][land]
+        if self.executor == "resample":
+            tot = w.sum()
+            p = w / tot if tot > 0 else np.full(K, 1.0 / K)
+            choice = min(int(np.searchsorted(np.cumsum(p), self.rng.random(), side="right")), K - 1)
+        else:
+            good = np.asarray(self._counts[np.repeat(s, K), land]).ravel() >= self.min_count
+            rank = np.where(good, w, -np.inf) if good.any() else w
+            choice = int(np.argmax(rank))
+        return ck[choice]

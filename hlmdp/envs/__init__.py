@@ -2,14 +2,15 @@
 
 :func:`register_envs` registers every id below with gymnasium (gymnasium 1.x has no plugin loading, so
 ``hlmdp/__init__.py`` calls it on import); calling it again is harmless. The grid ids build
-:class:`hlmdp.envs.grid.GridEnv` (imported lazily: registering does not build any domain).
+:class:`hlmdp.envs.grid.GridEnv`, the MuJoCo ids :class:`hlmdp.envs.mujoco_env.MuJoCoEnv` (imported lazily:
+registering does not build any domain or compile any model).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["DMC_ENV_IDS", "GRID_ENV_IDS", "GridEnv", "register_envs"]
+__all__ = ["DMC_ENV_IDS", "GRID_ENV_IDS", "MUJOCO_ENV_IDS", "GridEnv", "register_envs"]
 
 # id -> kwargs of hlmdp.envs.grid:GridEnv
 GRID_ENV_IDS: dict[str, dict[str, Any]] = {
@@ -28,9 +29,23 @@ DMC_ENV_IDS: dict[str, dict[str, Any]] = {
     "hlmdp/DMC-point_mass-easy-v0": {"domain": "point_mass", "task": "easy"},
 }
 
+# id -> kwargs of hlmdp.envs.mujoco_env:MuJoCoEnv. "...-v0": one env step = one physics step (0.02 s);
+# "...Macro-v0": one env step = one macro-step of the scene's discretisation (hold + brake physics steps).
+MUJOCO_ENV_IDS: dict[str, dict[str, Any]] = {
+    f"hlmdp/{name}{flavour}-v0": {"scene": scene, "macro": flavour == "Macro"}
+    for name, scene in (
+        ("PointMassFourRooms", "point_mass_four_rooms"),
+        ("PointMassOpen", "point_mass_open"),
+        ("Reacher2", "reacher2"),
+        ("Reacher3", "reacher3"),
+    )
+    for flavour in ("", "Macro")
+}
+
 _ENTRY_POINTS = (
     (GRID_ENV_IDS, "hlmdp.envs.grid:GridEnv"),
     (DMC_ENV_IDS, "hlmdp.envs.dm_control_env:DMControlEnv"),
+    (MUJOCO_ENV_IDS, "hlmdp.envs.mujoco_env:MuJoCoEnv"),
 )
 
 

@@ -1,0 +1,458 @@
+"""Gymnasium environments on hlmdp's MuJoCo scenes (``mjcf/``, :data:`hlmdp.mujoco.scenes.SCENES`).
+
+One class, :class:`MuJoCoEnv`, serves the point-mass scenes (``point_mass_four_rooms``,
+``point_mass_open``) and the reachers (``reacher2``, ``reacher3``), each in two flavours:
+
+* ``macro=False`` (ids ``hlmdp/<Name>-v0``): one env step = one physics step (``model.opt.timestep``
+  = 0.02 s) with ``ctrl = action``.
+* ``macro=True`` (ids ``hlmdp/<Name>Macro-v0``): one env step = one macro-step of the scene's
+  discretisation: the action held for ``hold`` physics steps, then ``brake`` steps of zero control
+  (point mass 10 + 15, reachers 5 + 30; :class:`hlmdp.mujoco.scenes.Scene`). This is exactly the
+  transition the cell graph of :func:`hlmdp.mujoco.discretise.discretise` was sampled from.
+
+Spaces: actions ``Box(ctrlrange)`` (float32, one entry per actuator; clipped to the range). Observations
+(float64, unbounded Box):
+
+* point mass: ``[qpos(2), qvel(2)]`` (x, y in metres and their velocities);
+* reachers: ``[qpos(n), qvel(n), target_xy(2)]``, ``target_xy`` the target centre in world metres.
+  ``reacher2`` is the same arm as dm_control's reacher (same links, gears, damping, timestep; the physics
+  agrees to the last bit), so a policy for one runs on ``DMControlEnv("reacher", ..., obs_layout="hlmdp")``.
+  The shoulder angle is not wrapped (as in dm_control).
+
+Rewards: ``-dt`` per step (minus the simulated seconds the step took: ``-0.02`` per physics step,
+``-(hold + brake) * 0.02`` per macro-step), so both flavours give the same return for the same motion.
+An episode *terminates with success* (``info["success"] = True``) at the first step after which the true
+state lies in the goal region (``region.contains``: the point-mass position in a box, the fingertip body
+``finger`` within ``radius`` of the target centre); it is truncated after ``max_steps`` steps (default
+25 s simulated for the point mass, 20 s for the reachers -- dm_control's reacher time limit -- i.e.
+1250 / 1000 physics steps or 50 / 28 macro-steps).
+
+Tasks, set at construction or through ``reset(options=...)`` (they stay in force until changed):
+
+* point mass: ``"goal"`` -- a task name of the scene (``"corner"``, ``"corner_bl"``, four rooms also
+  ``"room_tl"``) or a list of names, meaning their union (OR); ``"goal_box"`` -- ``((x_lo, y_lo),
+  (x_hi, y_hi))`` in metres. Default ``"corner"`` (top-right 3 x 3 cells).
+* reachers: ``"target"`` -- the target centre ``(x, y)``, or ``"random"`` (the default: a new target every
+  episode, dm_control's distribution -- uniform angle, distance uniform in [0.05, 0.20]); ``"goal"`` -- a
+  task name of the scene (``"target"``, ``"target_b"``: fixed targets); ``"radius"`` -- success radius
+  (default 0.05, dm_control's easy target size).
+* both: ``"start"`` -- the start ``qpos`` for this episode only (at rest). Default starts: uniform at rest
+  in the free part of the arena (point mass; keeping the mass radius from walls) or uniform joint angles
+  within the grid bounds (reachers), never inside the goal; drawn from the env's seeded ``np_random``.
+
+A bad option (unknown key or task name, a goal box outside the arena or entirely inside a wall, a target
+the fingertip cannot reach, a start in a wall or in the goal) raises ``ValueError``.
+
+Construction compiles each scene once per process (the compiled ``MjModel`` is cached and copied per env).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+__all__ = ["MUJOCO_SCENES", "CellActionEnv", "MuJoCoEnv", "UnionRegion"]
+
+
+@dataclass(frozen=True)
+class _SceneEnv:
+    kind: str  # "point_mass" | "reacher"
+    seconds: float  # episode time limit in simulated seconds
+
+
+MUJOCO_SCENES: dict[str, _SceneEnv] = {
+    "point_mass_four_rooms": _SceneEnv("point_mass", 25.0),
+    "point_mass_open": _SceneEnv("point_mass", 25.0),
+    "reacher2": _SceneEnv("reacher", 20.0),
+    "reacher3": _SceneEnv("reacher", 20.0),
+}
+
+_PM_KEYS = {"goal", "goal_box", "start"}
+_REACHER_KEYS = {"goal", "target", "radius", "start"}
+_REACHER_RADIUS = 0.05
+_TARGET_DIST = (0.05, 0.20)  # dm_control reacher: target distance from the origin, uniform
+
+
+@dataclass(frozen=True)
+class UnionRegion:
+    """The union (OR) of regions: ``contains`` and ``cell_mask`` are the element-wise OR of the parts.
+
+    Usable wherever a :class:`~hlmdp.mujoco.scenes.BoxRegion` is (e.g. ``CellGraph.region_cells``).
+    """
+
+    parts: tuple
+    label: str = "union"
+
+    def contains(self, model: Any, qpos: np.ndarray) -> np.ndarray:
+        return np.any([p.contains(model, qpos) for p in self.parts], axis=0)
+
+    def cell_mask(self, model: Any, corners: np.ndarray) -> np.ndarray:
+        return np.any([p.cell_mask(model, corners) for p in self.parts], axis=0)
+
+
+@functools.cache
+def _compiled(scene_name: str):
+    """The compiled render model of a scene (compiled once per process; callers copy it)."""
+    from hlmdp.mujoco.scenes import load_model
+
+    return load_model(scene_name, render=True)
+
+
+@functools.cache
+def _reach_samples(scene_name: str) -> np.ndarray:
+    """``(20000, 2)`` fingertip positions of uniformly random joint angles (to tell reachable targets)."""
+    from hlmdp.mujoco.scenes import fingertip, scene
+
+    s = scene(scene_name)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(s.lo, s.hi, size=(20000, len(s.lo)))
+    return fingertip(_compiled(scene_name), q)
+
+
+class MuJoCoEnv(gym.Env):
+    """Gymnasium env over a MuJoCo scene (module docstring).
+
+    Args:
+        scene: a key of :data:`MUJOCO_SCENES`.
+        macro: one env step = one macro-step (``hold`` + ``brake`` physics steps) instead of one physics step.
+        goal, goal_box, target, radius: the initial task, as the ``reset`` options of the same names.
+        max_steps: step limit (truncation); default the scene's time limit in env steps.
+        render_mode: ``None`` or ``"rgb_array"`` (``mujoco.Renderer`` from the scene's ``fixed`` camera).
+        width, height: frame size.
+
+    Attributes:
+        model, data: the env's own ``mujoco.MjModel`` / ``MjData``.
+        scene: the :class:`~hlmdp.mujoco.scenes.Scene`.
+        region: the current goal region (``contains(model, qpos)`` judges success).
+        hold, brake: the macro-step; dt: simulated seconds per env step.
+    """
+
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        scene: str = "point_mass_four_rooms",
+        *,
+        macro: bool = False,
+        goal: Any = None,
+        goal_box: Any = None,
+        target: Any = None,
+        radius: float | None = None,
+        max_steps: int | None = None,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+    ) -> None:
+        import mujoco
+
+        from hlmdp.mujoco.scenes import scene as get_scene
+
+        if scene not in MUJOCO_SCENES:
+            raise ValueError(f"unknown scene {scene!r}; choose one of {sorted(MUJOCO_SCENES)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.scene_name = scene
+        self.scene = get_scene(scene)
+        self.kind = MUJOCO_SCENES[scene].kind
+        self.macro = bool(macro)
+        self.render_mode, self.width, self.height = render_mode, int(width), int(height)
+        self.model = copy.deepcopy(_compiled(scene))  # own copy: the reacher target geom is moved per task
+        self.data = mujoco.MjData(self.model)
+        self._mj = mujoco
+        self.hold, self.brake = self.scene.hold, self.scene.brake
+        ts = float(self.model.opt.timestep)
+        self.dt = ts * (self.hold + self.brake) if self.macro else ts
+        limit = MUJOCO_SCENES[scene].seconds
+        self.max_steps = int(np.floor(limit / self.dt + 1e-9)) if max_steps is None else int(max_steps)
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
+        cr = self.model.actuator_ctrlrange
+        self.action_space = spaces.Box(
+            cr[:, 0].astype(np.float32), cr[:, 1].astype(np.float32), dtype=np.float32
+        )
+        self.nq = self.model.nq
+        n_obs = 2 * self.nq + (2 if self.kind == "reacher" else 0)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
+        self._lo, self._hi = np.array(self.scene.lo), np.array(self.scene.hi)
+        self._walls = self._wall_boxes()
+        self._target_gid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "target")
+        self._renderer = None
+        self._steps = 0
+        self._started = False
+        # the task
+        self.region: Any = None
+        self.random_target = False
+        self.radius = _REACHER_RADIUS
+        init = {
+            k: v for k, v in (("goal", goal), ("goal_box", goal_box), ("target", target)) if v is not None
+        }
+        if radius is not None:
+            init["radius"] = radius
+        if self.kind == "point_mass":
+            self._set_task(init or {"goal": "corner"})
+        else:
+            self._set_task(init if ({"goal", "target"} & set(init)) else {**init, "target": "random"})
+
+    # ------------------------------------------------------------------------------------ tasks
+    def _wall_boxes(self) -> np.ndarray:
+        """``(k, 4)`` xy footprints ``(cx, cy, hx, hy)`` of the box geoms named ``wall*`` (point mass)."""
+        mj, m = self._mj, self.model
+        if not self.scene.walls:
+            return np.zeros((0, 4))
+        out = []
+        for g in range(m.ngeom):
+            name = mj.mj_id2name(m, mj.mjtObj.mjOBJ_GEOM, g) or ""
+            if name.startswith("wall") and int(m.geom_type[g]) == int(mj.mjtGeom.mjGEOM_BOX):
+                out.append([*m.geom_pos[g, :2], *m.geom_size[g, :2]])
+        return np.array(out).reshape(-1, 4)
+
+    def _free(self, xy: np.ndarray) -> np.ndarray:
+        """``(E,)`` bool: the mass centre can be at ``xy`` (inside the arena, a mass radius off every wall)."""
+        xy = np.atleast_2d(xy)
+        m = self.scene.margin
+        ok = np.all((xy >= self._lo + m) & (xy <= self._hi - m), axis=1)
+        if len(self._walls):
+            c, h = self._walls[None, :, :2], self._walls[None, :, 2:] + m
+            ok &= ~np.any(np.all(np.abs(xy[:, None, :] - c) < h, axis=2), axis=1)
+        return ok
+
+    def _named(self, name: Any):
+        tasks = self.scene.tasks
+        if not isinstance(name, str) or name not in tasks:
+            raise ValueError(f"unknown goal {name!r} for {self.scene_name}; known goals: {sorted(tasks)}")
+        return tasks[name]
+
+    def _set_task(self, options: dict) -> None:
+        from hlmdp.mujoco.scenes import BoxRegion
+
+        if self.kind == "point_mass":
+            given = [k for k in ("goal", "goal_box") if k in options]
+            if len(given) > 1:
+                raise ValueError("give 'goal' or 'goal_box', not both")
+            if not given:
+                return
+            if given[0] == "goal":
+                g = options["goal"]
+                names = [g] if isinstance(g, str) else list(g) if isinstance(g, list | tuple) else [g]
+                if not names:
+                    raise ValueError("goal: an empty list of goal names")
+                parts = [self._named(n) for n in names]
+                region = parts[0] if len(parts) == 1 else UnionRegion(tuple(parts), " OR ".join(names))
+            else:
+                try:
+                    lo, hi = (np.asarray(v, dtype=np.float64).reshape(2) for v in options["goal_box"])
+                except (TypeError, ValueError):
+                    raise ValueError(
+                        f"goal_box must be ((x_lo, y_lo), (x_hi, y_hi)), got {options['goal_box']!r}"
+                    ) from None
+                if not np.all(lo < hi) or np.any(lo < self._lo) or np.any(hi > self._hi):
+                    raise ValueError(
+                        f"goal_box {lo.tolist()}..{hi.tolist()} must have lo < hi inside the arena "
+                        f"{self._lo.tolist()}..{self._hi.tolist()}"
+                    )
+                g = np.stack(np.meshgrid(*[np.linspace(lo[k], hi[k], 9) for k in range(2)]), -1).reshape(
+                    -1, 2
+                )
+                if not self._free(g).any():
+                    raise ValueError(f"goal_box {lo.tolist()}..{hi.tolist()} lies inside a wall")
+                region = BoxRegion(tuple(lo), tuple(hi), "goal box")
+            self.region = region
+            return
+        # reachers
+        if "radius" in options:
+            r = options["radius"]
+            if isinstance(r, bool) or not isinstance(r, int | float | np.floating) or not r > 0:
+                raise ValueError(f"radius must be a positive number, got {r!r}")
+            self.radius = float(r)
+        if "goal" in options and "target" in options:
+            raise ValueError("give 'goal' or 'target', not both")
+        if "goal" in options:
+            t = self._named(options["goal"])
+            self.random_target, self.radius = False, float(t.radius)
+            self._place_target(np.array(t.pos))
+        elif "target" in options:
+            t = options["target"]
+            if isinstance(t, str):
+                if t != "random":
+                    raise ValueError(f"target must be (x, y) or 'random', got {t!r}")
+                self.random_target = True
+                return
+            try:
+                xy = np.asarray(t, dtype=np.float64).reshape(2)
+            except (TypeError, ValueError):
+                raise ValueError(f"target must be (x, y) or 'random', got {t!r}") from None
+            self.random_target = False
+            self._place_target(xy)
+        elif "radius" in options and self.region is not None:  # a new radius for the current target
+            self._place_target(np.array(self.region.pos))
+
+    def _place_target(self, xy: np.ndarray) -> None:
+        from hlmdp.mujoco.scenes import TargetRegion
+
+        if not np.all(np.isfinite(xy)):
+            raise ValueError(f"target must be finite, got {xy.tolist()}")
+        tips = _reach_samples(self.scene_name)
+        if not np.any(np.hypot(*(tips - xy).T) <= self.radius):
+            raise ValueError(
+                f"target {xy.tolist()} (radius {self.radius}) is out of the fingertip's reach in {self.scene_name}"
+            )
+        self.region = TargetRegion((float(xy[0]), float(xy[1])), self.radius)
+        if self._target_gid >= 0:
+            self.model.geom_pos[self._target_gid, :2] = xy
+            self.model.geom_size[self._target_gid, 0] = self.radius
+
+    def _random_target(self) -> np.ndarray:
+        rng = self.np_random
+        angle = rng.uniform(0, 2 * np.pi)
+        dist = rng.uniform(*_TARGET_DIST)
+        return dist * np.array([np.cos(angle), np.sin(angle)])
+
+    def _random_start(self) -> np.ndarray:
+        rng, m = self.np_random, (self.scene.margin if self.kind == "point_mass" else 0.0)
+        for _ in range(100):  # rejection sampling, 64 candidates a round
+            q = rng.uniform(self._lo + m, self._hi - m, size=(64, self.nq))
+            ok = ~self.region.contains(self.model, q)
+            if self.kind == "point_mass":
+                ok &= self._free(q)
+            if ok.any():
+                return q[np.argmax(ok)]
+        raise ValueError(f"no start outside the goal {self.region.label!r} was found")
+
+    # -------------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        keys = _PM_KEYS if self.kind == "point_mass" else _REACHER_KEYS
+        unknown = set(options) - keys
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {sorted(unknown)} for {self.scene_name}; known: {sorted(keys)}"
+            )
+        self._set_task(options)
+        if self.kind == "reacher" and self.random_target:
+            for _ in range(100):
+                try:
+                    self._place_target(self._random_target())
+                    break
+                except ValueError:  # an unreachable draw (reacher3's annulus): draw again
+                    continue
+        if "start" in options:
+            try:
+                q = np.asarray(options["start"], dtype=np.float64).reshape(self.nq)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"start must be a qpos of length {self.nq}, got {options['start']!r}"
+                ) from None
+            if self.kind == "point_mass" and not self._free(q)[0]:
+                raise ValueError(f"start {q.tolist()} is in a wall or outside the arena")
+            limited = ~np.array(self.scene.wrap)
+            if np.any(limited & ((q < self._lo) | (q > self._hi))):
+                raise ValueError(
+                    f"start {q.tolist()} is outside the joint range {self._lo.tolist()}..{self._hi.tolist()}"
+                )
+            if self.region.contains(self.model, q)[0]:
+                raise ValueError(f"start {q.tolist()} is already in the goal")
+        else:
+            q = self._random_start()
+        mj = self._mj
+        mj.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = q
+        mj.mj_forward(self.model, self.data)
+        self._steps = 0
+        self._started = True
+        return self._obs(), {"success": False, "steps": 0}
+
+    def _obs(self) -> np.ndarray:
+        parts = [np.array(self.data.qpos, dtype=np.float64), np.array(self.data.qvel, dtype=np.float64)]
+        if self.kind == "reacher":
+            parts.append(np.array(self.region.pos, dtype=np.float64))
+        return np.concatenate(parts)
+
+    def step(self, action: Any):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = np.clip(a, self.action_space.low, self.action_space.high)
+        mj, m, d = self._mj, self.model, self.data
+        d.ctrl[:] = a
+        if self.macro:
+            mj.mj_step(m, d, nstep=self.hold)
+            d.ctrl[:] = 0.0
+            if self.brake:
+                mj.mj_step(m, d, nstep=self.brake)
+        else:
+            mj.mj_step(m, d)
+        self._steps += 1
+        success = bool(self.region.contains(m, d.qpos)[0])
+        truncated = (not success) and self._steps >= self.max_steps
+        return self._obs(), -self.dt, success, truncated, {"success": success, "steps": self._steps}
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            self._renderer = self._mj.Renderer(self.model, self.height, self.width)
+        self._renderer.update_scene(self.data, camera="fixed")
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class CellActionEnv(gym.Wrapper):
+    """A tabular view of a (macro-step) MuJoCo env: observations = cells of a graph, actions = fixed controls.
+
+    For tabular learners such as :class:`hlmdp.policies.QLearningPolicy`. The observation is the interior
+    cell (:meth:`CellGraph.locate`) of the true ``qpos``; action ``i`` applies ``controls[i]``. The default
+    controls are the ``3**nu`` corners and mid-points ``{lo, 0, hi}**nu`` of the actuator box (9 for the point
+    mass: the 8 compass directions at full force and zero). Use it on a ``macro=True`` env, whose steps are
+    the graph's macro-steps (on a physics-step env a cell rarely changes in one step). Rewards, termination
+    and ``info`` are the wrapped env's.
+
+    Args:
+        env: a :class:`MuJoCoEnv` (or a wrapper of one).
+        graph: the scene's :class:`~hlmdp.mujoco.discretise.CellGraph`.
+        controls: ``(A, nu)`` controls; default as above.
+    """
+
+    def __init__(self, env: gym.Env, graph: Any, controls: np.ndarray | None = None) -> None:
+        super().__init__(env)
+        box = env.action_space
+        if controls is None:
+            levels = np.stack([box.low, np.zeros_like(box.low), box.high], axis=1)  # (nu, 3)
+            grids = np.meshgrid(*levels, indexing="ij")
+            controls = np.stack([g.ravel() for g in grids], axis=1)
+        controls = np.array(controls, dtype=np.float32, ndmin=2)
+        if controls.shape[1] != box.shape[0] or not all(box.contains(c) for c in controls):
+            raise ValueError(f"controls must be (A, {box.shape[0]}) inside the action box {box}")
+        nq = env.unwrapped.nq
+        if graph.grid.d != nq:
+            raise ValueError(f"the graph has {graph.grid.d} dimensions, the env {nq} joints")
+        self.graph, self.controls, self._nq = graph, controls, nq
+        self.observation_space = spaces.Discrete(graph.n)
+        self.action_space = spaces.Discrete(len(controls))
+
+    def _cell(self, obs: np.ndarray) -> int:
+        return int(self.graph.locate(obs[None, : self._nq])[0])
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        return self._cell(obs), info
+
+    def step(self, action: Any):
+        obs, r, term, trunc, info = self.env.step(self.controls[int(action)])
+        return self._cell(obs), r, term, trunc, info
