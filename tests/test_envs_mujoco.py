@@ -98,14 +98,14 @@ def test_success_is_judged_on_the_true_state_and_or_goals():
     # start just outside the bottom-left box and push into it
     env.reset(seed=0, options={"start": (-0.3 + 3 * 0.024 + 0.01, -0.25)})
     for _ in range(100):
-        obs, r, term, trunc, info = env.step(np.array([-1.0, 0.0], np.float32))
+        obs, _, term, trunc, info = env.step(np.array([-1.0, 0.0], np.float32))
         if term:
             break
     assert term and info["success"] and not trunc
     assert obs[0] <= -0.3 + 3 * 0.024
     env.reset(seed=0, options={"goal": "corner", "start": (0.25, 0.0)})
     for _ in range(300):
-        obs, r, term, trunc, info = env.step(np.array([0.0, 1.0], np.float32))
+        obs, _, term, trunc, info = env.step(np.array([0.0, 1.0], np.float32))
         if term:
             break
     assert term and obs[1] >= 0.3 - 3 * 0.024
@@ -158,7 +158,10 @@ def test_lmdp_policy_beats_random_on_four_rooms_macro():
 def test_lmdp_policy_on_physics_steps_and_dm_control_reacher():
     # one physics step per act, the policy keeping its own macro-step schedule
     pm = evaluate(
-        "hlmdp/PointMassFourRooms-v0", lambda env, seed: LMDPPolicy.for_env(env, seed=seed), episodes=4, seeds=1
+        "hlmdp/PointMassFourRooms-v0",
+        lambda env, seed: LMDPPolicy.for_env(env, seed=seed),
+        episodes=4,
+        seeds=1,
     )
     assert pm["success"]["mean"] == 1.0
     # dm_control's reacher: the target is read from the observation, dm_control's reward decides success
