@@ -1,0 +1,211 @@
+"""Issue 6 item 4: LMDP (offline composition, zero-shot) vs Q-learning vs random, through the gymnasium API.
+
+Environments and tasks (``config["envs"]``):
+
+* ``hlmdp/FourRooms-v0`` (grid, Discrete): base task the bottom-right corner; composed task the OR of the
+  bottom-left and top-right corners.
+* ``hlmdp/PointMassFourRoomsMacro-v0`` / ``hlmdp/PointMassOpenMacro-v0`` (MuJoCo, one env step = one
+  macro-step): base task ``"corner"`` (top-right 3 x 3 cells); composed task the OR of two scene goals
+  (four rooms: ``corner_bl`` OR ``room_tl``; open: ``corner`` OR ``corner_bl``).
+
+Policies, all evaluated by :func:`hlmdp.evaluate.evaluate` (``eval_episodes`` episodes x seeds):
+
+* LMDP: :meth:`hlmdp.policies.LMDPPolicy.for_env` -- no training episodes. For the composed task the
+  desirability of the OR is the sum of the basis tasks' desirabilities (``q_B`` of a union of disjoint goal
+  sets is the sum, and ``z`` is linear in ``q_B``): solved offline once per basis goal, composed with no
+  new experience. ``composition_error`` is ``max |z_1 + z_2 - z_OR| / z_OR`` over the interior, checking the
+  composition the policy relies on (the policy itself is built from the OR task).
+* Q-learning: :meth:`hlmdp.policies.QLearningPolicy.train` for each budget in ``budgets`` training
+  episodes (a fresh learner per budget and seed), then greedy. On the grid it acts in the env's own
+  Discrete spaces. **Continuous scenes (decision):** tabular Q-learning runs on the macro-step env through
+  :class:`hlmdp.envs.mujoco_env.CellActionEnv` -- the observation is the LMDP graph's cell of the true
+  position (the same cells the LMDP plans over) and the actions are the 9 controls ``{-1, 0, 1}^2`` -- so
+  both methods see the same discretisation; Q-learning has no model, the LMDP has the sampled graph.
+* Random: uniform actions from the env's action space (Box for MuJoCo).
+
+``reachers`` (LMDP vs random only): ``hlmdp/Reacher2Macro-v0``, ``hlmdp/Reacher2-v0`` and dm_control's
+``hlmdp/DMC-reacher-easy-v0`` with a new random target every episode, which the LMDP policy reads from the
+observation and solves zero-shot; tabular Q over cells is not applicable there (the target is not part of
+the cell, so one Q table cannot serve every target).
+
+Results: per env and task, ``lmdp`` / ``random`` / ``qlearning[budget]`` each with ``success`` (mean),
+``success_sd`` (spread over seeds) and ``steps`` (mean env steps, failures counted at the limit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hlmdp.experiment import Experiment
+from hlmdp.utils import progress
+
+ENVS = {
+    "FourRooms": {"id": "hlmdp/FourRooms-v0", "kind": "grid"},
+    "PointMassFourRooms": {
+        "id": "hlmdp/PointMassFourRoomsMacro-v0",
+        "kind": "mujoco",
+        "base": ["corner"],
+        "composed": ["corner_bl", "room_tl"],
+    },
+    "PointMassOpen": {
+        "id": "hlmdp/PointMassOpenMacro-v0",
+        "kind": "mujoco",
+        "base": ["corner"],
+        "composed": ["corner", "corner_bl"],
+    },
+}
+
+
+def _summary(res: dict) -> dict:
+    return {
+        "success": res["success"]["mean"],
+        "success_sd": res["success"]["sd_over_seeds"],
+        "steps": res["steps"]["mean"],
+    }
+
+
+def _grid_tasks(env) -> tuple[list[dict], object, list[np.ndarray]]:
+    """Base and composed options, the LMDP, and the composed task's two goal sets (interior indices)."""
+    u = env.unwrapped
+    corners = u.lmdp.meta["corners"]
+    cell = {k: tuple(int(x) for x in u.lmdp.coords[v]) for k, v in corners.items()}
+    base = {"goals": [cell["BR"]]}
+    composed = {"goals": [cell["BL"], cell["TR"]]}
+    return [base, composed], u.lmdp, [np.array([corners["BL"]]), np.array([corners["TR"]])]
+
+
+def _composition_error(lm, goal_sets: list[np.ndarray]) -> float:
+    """``max |sum_k z_k - z_OR| / z_OR`` over interior states: the OR task composed from its parts."""
+    Z = lm.solve(np.stack([lm.goal(g) for g in goal_sets], axis=1))
+    z_or = lm.solve(lm.goal(np.concatenate(goal_sets)))
+    n = lm.n_interior
+    return float(np.max(np.abs(Z[:n].sum(axis=1) - z_or[:n]) / z_or[:n]))
+
+
+def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+    import gymnasium as gym
+
+    import hlmdp  # noqa: F401 - registers the ids
+    from hlmdp.envs.mujoco_env import CellActionEnv
+    from hlmdp.evaluate import evaluate
+    from hlmdp.mujoco.discretise import discretise
+    from hlmdp.policies import LMDPPolicy, QLearningPolicy, RandomPolicy
+
+    budgets = [int(b) for b in config["budgets"]]
+    E = int(config["eval_episodes"])
+    q_kw = dict(config.get("qlearning", {}))
+    out: dict = {"budgets": budgets, "envs": {}}
+    for label in config["envs"]:
+        spec = ENVS[label]
+        env = gym.make(spec["id"])
+        if spec["kind"] == "grid":
+            tasks, lm, parts = _grid_tasks(env)
+            q_env = env
+        else:
+            tasks = [{"goal": spec["base"]}, {"goal": spec["composed"]}]
+            graph = discretise(env.unwrapped.scene_name, quiet=quiet)
+            lm = graph.lmdp
+            sc = env.unwrapped.scene
+            parts = [graph.region_cells(sc.tasks[g]) for g in spec["composed"]]
+            # overlapping parts (e.g. a union containing the base) are composed on their disjoint cells
+            parts = [parts[0], np.setdiff1d(parts[1], parts[0])]
+            q_env = CellActionEnv(env, graph)
+        rec: dict = {"env_id": spec["id"], "composition_error": _composition_error(lm, parts)}
+        for name, opts in zip(("base", "composed"), tasks, strict=True):
+            r: dict = {"options": opts}
+            r["lmdp"] = _summary(
+                evaluate(
+                    env, lambda e, s, o=opts: LMDPPolicy.for_env(e, options=o, seed=s), episodes=E,
+                    seeds=seeds, options=opts, quiet=True,
+                )
+            )  # fmt: skip
+            r["random"] = _summary(
+                evaluate(
+                    env, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds, options=opts,
+                    quiet=True,
+                )
+            )  # fmt: skip
+            r["qlearning"] = {}
+            for b in progress(budgets, desc=f"{label} {name} Q-learning", quiet=quiet):
+                res = evaluate(
+                    q_env,
+                    lambda e, s, b=b, o=opts: QLearningPolicy.train(e, episodes=b, seed=s, options=o, **q_kw),
+                    episodes=E, seeds=seeds, options=opts, quiet=True,
+                )  # fmt: skip
+                r["qlearning"][str(b)] = _summary(res)
+            rec[name] = r
+        env.close()
+        out["envs"][label] = rec
+
+    reach: dict = {}
+    for env_id in config.get("reachers", []):
+        lm_res = evaluate(
+            env_id,
+            lambda e, s: LMDPPolicy.for_env(e, seed=s, quiet=quiet),
+            episodes=E,
+            seeds=seeds,
+            quiet=True,
+        )
+        rnd = evaluate(env_id, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds, quiet=True)
+        reach[env_id] = {"lmdp": _summary(lm_res), "random": _summary(rnd)}
+    out["reachers"] = reach
+    return out
+
+
+def plot(record: dict):
+    import matplotlib.pyplot as plt
+
+    res = record["results"]
+    budgets = np.asarray(res["budgets"], dtype=float)
+    labels = list(res["envs"])
+    fig, axes = plt.subplots(1, len(labels), figsize=(4.2 * len(labels), 3.6), squeeze=False)
+    for ax, label in zip(axes[0], labels, strict=True):
+        rec = res["envs"][label]
+        for task, colour in (("base", "C0"), ("composed", "C3")):
+            r = rec[task]
+            q = [r["qlearning"][str(int(b))] for b in budgets]
+            m = np.array([x["success"] for x in q])
+            sd = np.array([x["success_sd"] for x in q])
+            ax.errorbar(budgets, m, yerr=sd, fmt="o-", color=colour, capsize=3, label=f"Q-learning, {task}")
+            ax.axhline(r["lmdp"]["success"], color=colour, ls="--", label=f"LMDP (0 episodes), {task}")
+            ax.axhline(r["random"]["success"], color=colour, ls=":", alpha=0.7, label=f"random, {task}")
+        ax.set_xscale("symlog", linthresh=1)
+        ax.set_xlim(-0.1, budgets.max() * 1.5)
+        ax.text(
+            0.02, 0.03,
+            f"LMDP: base {rec['base']['lmdp']['success']:.2f}, composed {rec['composed']['lmdp']['success']:.2f}",
+            transform=ax.transAxes, fontsize=7,
+        )  # fmt: skip
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_xlabel("Q-learning training episodes")
+        ax.set_ylabel("success rate")
+        ax.set_title(f"{rec['env_id']}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=6, loc="center right")
+    fig.suptitle("LMDP zero-shot vs Q-learning vs random (composed task = OR of two goals)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+EXPERIMENT = Experiment(
+    id="gym_comparison",
+    title="LMDP (offline composition, zero-shot) vs Q-learning vs random through the gymnasium API",
+    thesis="issue 6 item 4 (Sec. 6.2 composition, App. A.5 Q-learning)",
+    run=run,
+    plot=plot,
+    config={
+        "seeds": 5,
+        "envs": ["FourRooms", "PointMassFourRooms", "PointMassOpen"],
+        "budgets": [0, 10, 100, 1000],
+        "eval_episodes": 20,
+        "qlearning": {},
+        "reachers": ["hlmdp/Reacher2Macro-v0", "hlmdp/Reacher2-v0", "hlmdp/DMC-reacher-easy-v0"],
+    },
+    quick={
+        "seeds": 2,
+        "envs": ["FourRooms", "PointMassFourRooms"],
+        "budgets": [0, 10, 100],
+        "eval_episodes": 5,
+        "reachers": ["hlmdp/DMC-reacher-easy-v0"],
+    },
+)
