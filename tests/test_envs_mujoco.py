@@ -206,3 +206,21 @@ def test_cell_action_env_trains_tabular_q():
     assert obs == graph.locate(env.unwrapped.data.qpos[None])[0]
     q = QLearningPolicy.train(env, episodes=5, seed=0)
     assert q.Q.shape == (graph.n, 9) and q.curve.shape == (5,)
+
+
+def test_render_and_close_free_the_renderer():
+    env = MuJoCoEnv("reacher2", render_mode="rgb_array", width=64, height=48)
+    env.reset(seed=0, options={"goal": "target_b"})
+    img = env.render()
+    assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 0
+    env.close()
+    assert env._renderer is None
+    with pytest.warns(UserWarning, match="render_mode=None"):
+        assert MuJoCoEnv("reacher2").render() is None
+
+
+def test_reacher_policy_solves_each_observed_target_zero_shot():
+    pol = LMDPPolicy.for_env("hlmdp/Reacher2Macro-v0", seed=0)
+    res = evaluate("hlmdp/Reacher2Macro-v0", pol, episodes=6, seeds=[0])
+    assert res["success"]["mean"] >= 5 / 6  # measured 1.0 over 60 episodes (random 0.29)
+    assert len(pol._z) == 6  # one solved task per episode's random target
