@@ -117,7 +117,7 @@ def test_policy_and_harness_validation():
     assert evaluate(env, RandomPolicy(env.action_space), episodes=1, seeds=np.int64(2), quiet=True)[
         "seeds"
     ] == [0, 1]
-    with pytest.raises(ValueError, match="episodes must be a positive int"):
+    with pytest.raises(ValueError, match="episodes must be an int >= 0"):
         QLearningPolicy.train(env, episodes=-1)
     with pytest.raises(ValueError, match="gamma must be in"):
         QLearningPolicy.train(env, episodes=1, gamma=3)
