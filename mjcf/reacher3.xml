@@ -1,6 +1,11 @@
 <!--
 Three-link planar reacher: dm_control's reacher with the reach (0.22) split over three links
 (0.08, 0.08, 0.06 to the fingertip); the shoulder is unlimited, elbow and wrist limited to +-150 degrees.
+Joint damping is 5x dm_control's (0.05, gear 0.2 instead of 0.01, 0.05) so that 8 zero-control steps
+bring the arm to rest (residual drift ~0.01 of a 15-degree cell); with dm_control's light damping the
+brake would need ~30 steps and a 14k-cell graph would not build in a minute on 2 cores. The joint limits
+are stiff (direct solref stiffness/damping): at the 20 ms step the default soft limits let the motors push
+a joint ~20 degrees past its limit, then drift it back for a second, which breaks the brake.
 -->
 <mujoco model="three-link planar reacher">
   <include file="./common/skybox.xml"/>
@@ -12,8 +17,8 @@ Three-link planar reacher: dm_control's reacher with the reach (0.22) split over
   </option>
 
   <default>
-    <joint type="hinge" axis="0 0 1" damping="0.01"/>
-    <motor gear=".05" ctrlrange="-1 1" ctrllimited="true"/>
+    <joint type="hinge" axis="0 0 1" damping="0.05"/>
+    <motor gear=".2" ctrlrange="-1 1" ctrllimited="true"/>
   </default>
 
   <worldbody>
@@ -31,10 +36,10 @@ Three-link planar reacher: dm_control's reacher with the reach (0.22) split over
       <joint name="shoulder"/>
       <body name="forearm" pos=".08 0 0">
         <geom name="forearm" type="capsule" fromto="0 0 0 0.07 0 0" size=".01" material="self"/>
-        <joint name="elbow" limited="true" range="-150 150"/>
+        <joint name="elbow" limited="true" range="-150 150" solreflimit="-20000 -100" solimplimit="0.99 0.999 0.001"/>
         <body name="hand" pos=".08 0 0">
           <geom name="hand" type="capsule" fromto="0 0 0 0.05 0 0" size=".01" material="self"/>
-          <joint name="wrist" limited="true" range="-150 150"/>
+          <joint name="wrist" limited="true" range="-150 150" solreflimit="-20000 -100" solimplimit="0.99 0.999 0.001"/>
           <body name="finger" pos=".06 0 0">
             <geom name="finger" type="sphere" size=".01" material="effector"/>
           </body>

@@ -44,6 +44,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--K", type=int, default=32, help="sampled controls per macro-step for resample/greedy")
     p.add_argument("--max-steps", type=int, default=100, help="macro-step limit per episode")
     p.add_argument("--composed-executor", default="target", help="executor for the composed goal")
+    p.add_argument("--cells", default=None, help="grid override, e.g. 24,24,24 (default the scene's)")
+    p.add_argument(
+        "--samples", type=int, default=None, help="sampled macro-steps per cell (default the scene's)"
+    )
+    p.add_argument(
+        "--solver",
+        default="auto",
+        choices=["auto", "direct", "power", "inverse_power"],
+        help="z solver (auto: sparse LU up to 5000 cells, else power iteration)",
+    )
     p.add_argument("--nthread", type=int, default=None, help="rollout threads (default min(2, cpus))")
     p.add_argument("--no-video", action="store_true", help="skip MP4/GIF rendering")
     p.add_argument(
@@ -66,6 +76,9 @@ def main(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         composed_executor=args.composed_executor,
         nthread=args.nthread,
+        cells=None if args.cells is None else tuple(int(c) for c in args.cells.split(",")),
+        samples=args.samples,
+        solver=args.solver,
         video=not args.no_video,
         cache=not args.no_cache,
         quiet=args.quiet,
@@ -115,6 +128,9 @@ def run_demo(
     max_steps: int = 100,
     composed_executor: str = "target",
     nthread: int | None = None,
+    cells: tuple[int, ...] | None = None,
+    samples: int | None = None,
+    solver: str = "auto",
     video: bool = True,
     cache: bool = True,
     quiet: bool | None = None,
@@ -143,22 +159,30 @@ def run_demo(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
 
-    overrides = {"samples": max(8, sc.samples // 4)} if quick else {}
+    overrides: dict[str, Any] = {"samples": max(8, sc.samples // 4)} if quick else {}
+    if cells is not None:
+        overrides["cells"] = cells
+    if samples is not None:
+        overrides["samples"] = samples
     graph = discretise(scene_name, cache=cache, nthread=nthread, quiet=quiet, **overrides)
     lm = graph.lmdp
     r1, r2 = sc.tasks[task], sc.tasks[compose]
     cells1, cells2 = graph.region_cells(r1), graph.region_cells(r2)
     q1, q2 = lm.goal(cells1), lm.goal(cells2)
 
+    # Sparse LU fill-in grows fast on 3-D grids (~15 s at 14k cells); power iteration converges quickly
+    # there because every step leaves to a shadow with probability alpha / (1 + alpha).
+    method = solver if solver != "auto" else ("direct" if graph.n <= 5000 else "power")
     t0 = time.perf_counter()
-    Z = lm.solve(np.stack([q1, q2], axis=1))  # one LU factorisation, two tasks (the task basis)
+    Z = lm.solve(np.stack([q1, q2], axis=1), method=method)  # two tasks at once (the task basis)
     solve_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    lm.solve(q1)  # re-solve with the cached factorisation
+    lm.solve(q1, method=method)  # re-solve (the direct solver reuses its cached factorisation)
     resolve_s = time.perf_counter() - t0
+    residual = max(lm.residual(Z[:, 0], q1), lm.residual(Z[:, 1], q2))
     z1 = Z[:, 0]
     z_or = Z[:, 0] + Z[:, 1]  # zero-shot OR composition (linearity of z in q_B)
-    z_direct = lm.solve(q1 + q2)
+    z_direct = lm.solve(q1 + q2, method=method)
     comp_err = float(np.max(np.abs(z_or - z_direct) / np.maximum(np.abs(z_direct), 1e-300)))
 
     ss = np.random.SeedSequence(seed)
@@ -208,6 +232,8 @@ def run_demo(
             "from_cache": graph.from_cache,
             "solve_s": solve_s,
             "resolve_s": resolve_s,
+            "solver": method,
+            "solve_residual": residual,
             "successors_mean": graph.report["successors_mean"],
             "self_loop_share": graph.report["self_loop_share"],
             "unreached": graph.report["unreached"],

@@ -263,9 +263,9 @@ register(
         lo=(-np.pi, -150 * _DEG, -150 * _DEG),
         hi=(np.pi, 150 * _DEG, 150 * _DEG),
         wrap=(True, False, False),
-        hold=5,
-        brake=30,
-        samples=32,
+        hold=6,
+        brake=8,
+        samples=64,
         tasks={
             "target": TargetRegion((0.1, 0.1), 0.05, label="target at (.1, .1), r .05"),
             "target_b": TargetRegion((-0.15, -0.05), 0.05, label="target at (-.15, -.05), r .05"),
