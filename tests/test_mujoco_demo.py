@@ -47,3 +47,21 @@ def test_demo_rejects_unknown_tasks(tmp_path, cache):
         run_demo("point_mass_open", tmp_path, quick=True, task="nope", video=False)
     with pytest.raises(ValueError, match="composed_executor must be one of"):
         run_demo("point_mass_open", tmp_path, quick=True, composed_executor="random", video=False)
+
+
+def test_demo_renders_videos_and_runs_a_reacher(tmp_path, cache):
+    from hlmdp.mujoco.demo import run_demo
+    from hlmdp.mujoco.render import gl_available
+
+    ok, why = gl_available()
+    s = run_demo("reacher2", tmp_path / "r2", quick=True, episodes=4, K=8, max_steps=15, video=ok, quiet=True)
+    assert s["graph"]["cells"] == 576 and s["tasks"]["goal_cells"] > 1  # one task, many goal cells
+    assert (tmp_path / "r2" / "workspace_goal.png").exists()
+    for m in [*s["executors"].values(), s["random"], s["composed"]]:
+        assert KEYS <= set(m)
+    if not ok:
+        pytest.skip(f"no GL backend could be loaded ({why})")
+    assert {"goal.mp4", "goal.gif", "composed.mp4"} <= set(s["files"]["videos"])
+    assert s["files"]["frames"] > 0
+    for f in s["files"]["videos"]:
+        assert (tmp_path / "r2" / f).stat().st_size > 1000
