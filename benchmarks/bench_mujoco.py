@@ -17,7 +17,6 @@ Rows (``python -m benchmarks --only mujoco``):
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -155,7 +154,8 @@ def _reacher3_rows(quick: bool) -> list[dict]:
 
 
 def run(quick: bool = False) -> list[dict]:
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    import hlmdp  # noqa: F401  (chooses a headless GL backend before MuJoCo loads)
+
     return _sampling_rows(quick) + _render_rows(quick) + _graph_rows(quick) + _reacher3_rows(quick)
 
 

@@ -1,9 +1,9 @@
 """``hlmdp demo SCENE --out DIR``: a MuJoCo scene end to end (the README's ``make demo``).
 
 1. Build (or load from the cache) the scene's cell graph (:func:`hlmdp.mujoco.discretise.discretise`).
-2. Solve a goal task and a second task together (one sparse LU, two right-hand sides); compose them
-   zero-shot by linearity (``z`` of ``q1 + q2`` is ``z1 + z2``: an OR of the goals) and check the composition
-   against a direct solve.
+2. Solve a goal task and a second task together (one sparse LU, two right-hand sides) into a
+   :class:`hlmdp.tasks.TaskBasis`; compose their OR zero-shot (``q1 + q2 = Q_B w`` with ``w = (1, 1)``, so
+   ``z = Z w``, Eqn 3.2) and check the composition against a direct solve of ``q1 + q2``.
 3. Execute the goal in simulation from several random starts with every executor (``resample``, ``greedy``,
    ``target``, ``replay``) and a random-control baseline, and the composed goal with ``--composed-executor``.
 4. Write ``DIR/summary.json``, desirability heat-maps (PNG), MP4/GIF videos, and print a short table.
@@ -63,7 +63,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
     summary = run_demo(
         args.scene,
         args.out,
@@ -139,6 +138,7 @@ def run_demo(
     from hlmdp.mujoco.discretise import discretise
     from hlmdp.mujoco.execute import EXECUTORS, execute, predicted_steps, random_starts
     from hlmdp.mujoco.scenes import scene
+    from hlmdp.tasks import TaskBasis
     from hlmdp.utils import versions, write_json
 
     t_start = time.perf_counter()
@@ -181,7 +181,11 @@ def run_demo(
     resolve_s = time.perf_counter() - t0
     residual = max(lm.residual(Z[:, 0], q1), lm.residual(Z[:, 1], q2))
     z1 = Z[:, 0]
-    z_or = Z[:, 0] + Z[:, 1]  # zero-shot OR composition (linearity of z in q_B)
+    # Zero-shot OR composition from the two-task basis (Eqn 3.2: q_B = Q_B w => z_I = Z w, here w = (1, 1)),
+    # checked against solving the composed task directly.
+    basis = TaskBasis(lm, Z[: lm.n_interior], np.stack([q1, q2], axis=1), names=[task, compose])
+    comp = basis.compose(q1 + q2)
+    z_or = comp.z
     z_direct = lm.solve(q1 + q2, method=method)
     comp_err = float(np.max(np.abs(z_or - z_direct) / np.maximum(np.abs(z_direct), 1e-300)))
 
@@ -253,6 +257,8 @@ def run_demo(
             "compose": compose,
             "compose_label": r2.label,
             "compose_cells": len(cells2),
+            "composition_weights": comp.w,
+            "composition_task_error": comp.error,
             "composition_max_rel_error": comp_err,
         },
         "executors": {k: metrics[k] for k in EXECUTORS if k != "random"},
