@@ -65,3 +65,20 @@ def test_demo_renders_videos_and_runs_a_reacher(tmp_path, cache):
     assert s["files"]["frames"] > 0
     for f in s["files"]["videos"]:
         assert (tmp_path / "r2" / f).stat().st_size > 1000
+
+
+def test_nmf_subtasks_find_the_two_halves_of_the_tiny_scene(tmp_path):
+    from types import SimpleNamespace
+
+    from mujoco_models import TINY, tiny_settings
+
+    from hlmdp.mujoco.demo import _subtasks
+    from hlmdp.mujoco.discretise import build_graph
+    from hlmdp.mujoco.scenes import BoxRegion
+
+    g = build_graph(TINY, tiny_settings(samples=16), name="tiny", cache=False, nthread=1)
+    rooms = {"L": BoxRegion((-0.06, -0.06), (-0.012, 0.06)), "R": BoxRegion((0.012, -0.06), (0.06, 0.06))}
+    res = _subtasks(g, SimpleNamespace(name="tiny", rooms=rooms), 2, tmp_path, seed=0)
+    assert res["rooms_ari"] == 1.0 and sorted(res["subtask_room"]) == ["L", "R"]
+    assert sum(res["cells_per_subtask"]) == g.n
+    assert (tmp_path / "subtasks.png").exists()

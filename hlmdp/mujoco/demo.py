@@ -6,11 +6,14 @@
    ``z = Z w``, Eqn 3.2) and check the composition against a direct solve of ``q1 + q2``.
 3. Execute the goal in simulation from several random starts with every executor (``resample``, ``greedy``,
    ``target``, ``replay``) and a random-control baseline, and the composed goal with ``--composed-executor``.
-4. Write ``DIR/summary.json``, desirability heat-maps (PNG), MP4/GIF videos, and print a short table.
+4. For scenes with a subtask rank (``point_mass_four_rooms``: 4), distil NMF subtasks from the full
+   singleton-goal task basis (:class:`hlmdp.subtasks.SubtaskNMF`) and check whether the rooms emerge.
+5. Write ``DIR/summary.json``, desirability heat-maps (PNG), MP4/GIF videos, and print a short table.
 
 ``summary.json`` holds ``graph`` (cells, build_s, solve_s, ...), ``executors`` (``resample``, ``greedy``,
 ``target``, ``replay``: success, steps, seconds, fidelity (null without an intended cell), in_graph,
-predicted_steps), ``random`` and ``composed`` (same keys), the episodes, seeds and settings.
+predicted_steps), ``random`` and ``composed`` (same keys), ``subtasks`` (or null), the episodes, seeds and
+settings.
 """
 
 from __future__ import annotations
@@ -54,6 +57,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=["auto", "direct", "power", "inverse_power"],
         help="z solver (auto: sparse LU up to 5000 cells, else power iteration)",
     )
+    p.add_argument(
+        "--subtasks",
+        type=int,
+        default=None,
+        help="NMF rank of subtasks distilled from the full task basis (default the scene's; 0: none)",
+    )
     p.add_argument("--nthread", type=int, default=None, help="rollout threads (default min(2, cpus))")
     p.add_argument("--no-video", action="store_true", help="skip MP4/GIF rendering")
     p.add_argument(
@@ -78,6 +87,7 @@ def main(args: argparse.Namespace) -> int:
         cells=None if args.cells is None else tuple(int(c) for c in args.cells.split(",")),
         samples=args.samples,
         solver=args.solver,
+        subtasks=args.subtasks,
         video=not args.no_video,
         cache=not args.no_cache,
         quiet=args.quiet,
@@ -111,6 +121,10 @@ def format_table(summary: dict) -> str:
     lines.append(
         f"{'composed':<10} {_row(summary['composed'])}   ({summary['composed']['executor']}, OR of goals)"
     )
+    sub = summary.get("subtasks")
+    if sub:
+        extra = f", rooms ARI {sub['rooms_ari']:.2f}" if "rooms_ari" in sub else ""
+        lines.append(f"NMF subtasks k={sub['k']}: cells per subtask {list(sub['cells_per_subtask'])}{extra}")
     return "\n".join(lines)
 
 
@@ -130,6 +144,7 @@ def run_demo(
     cells: tuple[int, ...] | None = None,
     samples: int | None = None,
     solver: str = "auto",
+    subtasks: int | None = None,
     video: bool = True,
     cache: bool = True,
     quiet: bool | None = None,
@@ -223,6 +238,9 @@ def run_demo(
         "reached": reached,
     }
 
+    k = sc.subtasks if subtasks is None else subtasks
+    sub = _subtasks(graph, sc, k, out, seed=seed) if k > 0 else None
+
     files = _write_figures(
         out, graph, sc, (task, compose), z1, z_or, results["greedy"], ep_c, quick=quick, video=video
     )
@@ -264,6 +282,7 @@ def run_demo(
         "executors": {k: metrics[k] for k in EXECUTORS if k != "random"},
         "random": metrics["random"],
         "composed": composed,
+        "subtasks": sub,
         "episodes": E,
         "seeds": {"demo": seed, "graph": graph.settings.seed},
         "settings": {"K": K, "max_steps": max_steps, "quick": quick, "macro_step_s": _macro_s(graph)},
@@ -274,6 +293,51 @@ def run_demo(
     summary["total_s"] = time.perf_counter() - t_start
     write_json(out / "summary.json", summary)
     return summary
+
+
+def _subtasks(graph, sc, k: int, out: Path, *, seed: int) -> dict:
+    """NMF subtasks of the full (singleton-goal) task basis; do the scene's rooms emerge?
+
+    The basis is dense ``(n, n)``, so this is for graphs of a few thousand cells at most. Each cell is
+    labelled by its strongest subtask (``argmax_j D[s, j]``); with rooms defined, the labels of the cells
+    inside rooms are compared with the rooms (adjusted Rand index; 1 = the rooms exactly).
+    """
+    from sklearn.metrics import adjusted_rand_score
+
+    from hlmdp.mujoco.render import heatmap_png
+    from hlmdp.subtasks import SubtaskNMF
+    from hlmdp.tasks import TaskBasis
+
+    if graph.n > 5000:
+        raise ValueError(f"NMF subtasks need the dense {graph.n} x {graph.n} task basis; use --subtasks 0")
+    t0 = time.perf_counter()
+    basis = TaskBasis.from_lmdp(graph.lmdp)
+    nmf = SubtaskNMF(k, random_state=seed, max_iter=300).fit(basis.Z)
+    fit_s = time.perf_counter() - t0
+    labels = nmf.D_.argmax(axis=1)
+    res: dict[str, Any] = {
+        "k": k,
+        "fit_s": fit_s,
+        "reconstruction_err": float(nmf.reconstruction_err_),
+        "cells_per_subtask": np.bincount(labels, minlength=k),
+    }
+    if sc.rooms:
+        model = graph.model
+        room = -np.ones(graph.n, dtype=np.int64)
+        for i, r in enumerate(sc.rooms.values()):
+            room[r.contains(model, graph.centres)] = i
+        inside = room >= 0
+        res["rooms_ari"] = float(adjusted_rand_score(room[inside], labels[inside]))
+        res["rooms"] = list(sc.rooms)
+        # for each subtask: the room holding most of its cells, and that share
+        best = [np.bincount(room[inside & (labels == j)], minlength=len(sc.rooms)) for j in range(k)]
+        res["subtask_room"] = [list(sc.rooms)[int(b.argmax())] if b.sum() else None for b in best]
+        res["subtask_room_share"] = [float(b.max() / b.sum()) if b.sum() else None for b in best]
+    if graph.grid.d == 2:
+        heatmap_png(graph, labels.astype(float), out / "subtasks.png", log=False, cmap="tab10",
+                    label="subtask (argmax of D)", title=f"{sc.name}: {k} NMF subtasks of the task basis")  # fmt: skip
+        res["file"] = "subtasks.png"
+    return res
 
 
 def _macro_s(graph) -> float:

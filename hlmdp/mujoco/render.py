@@ -184,6 +184,7 @@ def heatmap_png(
     log: bool = True,
     label: str = "log10 z",
     axes: tuple[str, str] = ("x (m)", "y (m)"),
+    cmap: str = "viridis",
 ) -> Path:
     """A 2-D heat-map of per-cell ``values`` ``(n,)`` over the grid (walls grey), with regions and paths.
 
@@ -209,7 +210,7 @@ def heatmap_png(
         img[graph.flat] = v
     img = img.reshape(tuple(grid.cells)).T  # rows = second coordinate
     fig, ax = plt.subplots(figsize=(5.2, 4.4), dpi=110)
-    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.55")
+    cmap = matplotlib.colormaps[cmap].with_extremes(bad="0.55")
     extent = (grid.lo[0], grid.hi[0], grid.lo[1], grid.hi[1])
     im = ax.imshow(img, origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
     fig.colorbar(im, ax=ax, label=label)

@@ -143,6 +143,8 @@ class Scene:
         walls: True when box geoms named ``wall*`` block the cells whose centre they cover.
         samples: sampled macro-steps per cell.
         tasks: name -> region.
+        rooms: name -> region of each room (for checking whether NMF subtasks find them).
+        subtasks: NMF rank the demo distils from the full task basis (0: none).
         tags: dm_control-style tags.
     """
 
@@ -158,6 +160,8 @@ class Scene:
     walls: bool = False
     samples: int = 64
     tasks: dict[str, Region] = field(default_factory=dict)
+    rooms: dict[str, Region] = field(default_factory=dict)
+    subtasks: int = 0
     tags: tuple[str, ...] = ()
 
     def settings(self, **overrides: Any):
@@ -232,6 +236,13 @@ register(
             "corner_bl": BoxRegion((-0.3, -0.3), (-0.3 + 3 * _C, -0.3 + 3 * _C), "bottom-left room corner"),
             "room_tl": BoxRegion((-0.3, 0.012), (-0.012, 0.3), "top-left room"),
         },
+        rooms={
+            "TL": BoxRegion((-0.3, 0.012), (-0.012, 0.3), "top-left room"),
+            "TR": BoxRegion((0.012, 0.012), (0.3, 0.3), "top-right room"),
+            "BL": BoxRegion((-0.3, -0.3), (-0.012, -0.012), "bottom-left room"),
+            "BR": BoxRegion((0.012, -0.3), (0.3, -0.012), "bottom-right room"),
+        },
+        subtasks=4,
         tags=("point_mass", "2d", "walls"),
         **_PM,
     )
