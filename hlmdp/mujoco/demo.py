@@ -319,7 +319,7 @@ def _subtasks(graph, sc, k: int, out: Path, *, seed: int) -> dict:
         "k": k,
         "fit_s": fit_s,
         "reconstruction_err": float(nmf.reconstruction_err_),
-        "cells_per_subtask": np.bincount(labels, minlength=k),
+        "cells_per_subtask": np.bincount(labels, minlength=k).tolist(),
     }
     if sc.rooms:
         model = graph.model
