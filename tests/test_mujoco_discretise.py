@@ -163,3 +163,12 @@ def test_bad_models_raise():
         everywhere = TINY.replace('size=".012 .036 .02"', 'size=".2 .2 .02"')
         with pytest.raises(ValueError, match="every cell of the grid is blocked"):
             build_graph(everywhere, tiny_settings(), cache=False)
+
+
+def test_scene_overrides_are_checked():
+    from hlmdp.mujoco.scenes import scene
+
+    s = scene("reacher2").settings(samples=8)
+    assert s.samples == 8 and s.wrap == (True, False) and s.cells == (24, 24)
+    with pytest.raises(ValueError, match=r"unknown discretisation setting\(s\) \['smaples'\]"):
+        scene("reacher2").settings(smaples=8)

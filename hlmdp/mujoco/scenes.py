@@ -166,8 +166,14 @@ class Scene:
 
     def settings(self, **overrides: Any):
         """The discretiser's :class:`~hlmdp.mujoco.discretise.Settings` for this scene (with overrides)."""
+        import dataclasses
+
         from hlmdp.mujoco.discretise import Settings
 
+        known = {f.name for f in dataclasses.fields(Settings)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"unknown discretisation setting(s) {unknown}; settings are {sorted(known)}")
         kw = dict(
             cells=self.cells,
             lo=self.lo,
