@@ -333,11 +333,30 @@ def _subtasks(graph, sc, k: int, out: Path, *, seed: int) -> dict:
         best = [np.bincount(room[inside & (labels == j)], minlength=len(sc.rooms)) for j in range(k)]
         res["subtask_room"] = [list(sc.rooms)[int(b.argmax())] if b.sum() else None for b in best]
         res["subtask_room_share"] = [float(b.max() / b.sum()) if b.sum() else None for b in best]
+    files = []
     if graph.grid.d == 2:
         heatmap_png(graph, labels.astype(float), out / "subtasks.png", log=False, cmap="tab10",
-                    label="subtask (argmax of D)", title=f"{sc.name}: {k} NMF subtasks of the task basis")  # fmt: skip
-        res["file"] = "subtasks.png"
+                    label="subtask (argmax of D)", title=f"{sc.name}: {k} NMF subtasks of the task basis",
+                    axes=_axes(graph, "point_mass" in getattr(sc, "tags", ("point_mass",))))  # fmt: skip
+        files.append("subtasks.png")
+    if "reacher" in getattr(sc, "tags", ()):
+        from hlmdp.mujoco.render import workspace_png
+
+        workspace_png(graph, labels.astype(float), out / "subtasks_workspace.png", log=False, cmap="tab10",
+                      label="subtask (argmax of D)", title=f"{sc.name}: {k} NMF subtasks on the workspace")  # fmt: skip
+        files.append("subtasks_workspace.png")
+    res["files"] = files
     return res
+
+
+def _axes(graph, point_mass: bool) -> tuple[str, str]:
+    import mujoco
+
+    if point_mass:
+        return ("x (m)", "y (m)")
+    m = graph.model
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
+    return (f"{names[0]} (rad)", f"{names[1]} (rad)")
 
 
 def _macro_s(graph) -> float:
@@ -391,12 +410,8 @@ def _write_figures(out, graph, sc, tasks, z1, z_or, ep_goal, ep_comp, *, quick, 
     r1, r2 = sc.tasks[tasks[0]], sc.tasks[tasks[1]]
     n = graph.n
     point_mass = "point_mass" in sc.tags
-    import mujoco
-
-    m = graph.model
-    joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
     if graph.grid.d == 2:
-        axes = ("x (m)", "y (m)") if point_mass else (f"{joints[0]} (rad)", f"{joints[1]} (rad)")
+        axes = _axes(graph, point_mass)
         heatmap_png(graph, z1[:n], out / "heatmap_goal.png", title=f"{sc.name}: z of goal {tasks[0]!r}",
                     regions=[r1] if point_mass else [], trajectories=ep_goal.trajectories if point_mass else None,
                     axes=axes)  # fmt: skip

@@ -240,6 +240,9 @@ def workspace_png(
     regions: list[Any] | None = None,
     title: str = "",
     body: str = "finger",
+    log: bool = True,
+    cmap: str = "viridis",
+    label: str = "log10 z",
 ) -> Path:
     """Reacher heat-map on the fingertip workspace: each cell's centre fingertip, coloured by ``values``.
 
@@ -257,11 +260,11 @@ def workspace_png(
     if v.shape != (graph.n,):
         raise ValueError(f"values must have shape (n={graph.n},), got {v.shape}")
     tip = fingertip(graph.model, graph.centres, body=body)
-    lv = np.log10(np.maximum(v, np.min(v[v > 0]) if (v > 0).any() else 1.0))
-    order = np.argsort(lv)
+    lv = np.log10(np.maximum(v, np.min(v[v > 0]) if (v > 0).any() else 1.0)) if log else v
+    order = np.argsort(lv, kind="stable")
     fig, ax = plt.subplots(figsize=(5.2, 4.4), dpi=110)
-    sc = ax.scatter(tip[order, 0], tip[order, 1], c=lv[order], s=6, cmap="viridis")
-    fig.colorbar(sc, ax=ax, label="log10 z")
+    sc = ax.scatter(tip[order, 0], tip[order, 1], c=lv[order], s=6, cmap=cmap)
+    fig.colorbar(sc, ax=ax, label=label)
     for r in regions or []:
         if hasattr(r, "pos"):
             ax.add_patch(Circle(r.pos, r.radius, fill=False, ec="red", lw=1.5))

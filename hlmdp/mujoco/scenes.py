@@ -269,6 +269,7 @@ register(
             "target": TargetRegion((0.1, 0.1), 0.05, label="target at (.1, .1), r .05"),
             "target_b": TargetRegion((-0.15, -0.05), 0.05, label="target at (-.15, -.05), r .05"),
         },
+        subtasks=4,
         tags=("reacher", "2d"),
     )
 )
