@@ -1,16 +1,19 @@
 """``hlmdp demo SCENE --out DIR``: a MuJoCo scene end to end (the README's ``make demo``).
 
 1. Build (or load from the cache) the scene's cell graph (:func:`hlmdp.mujoco.discretise.discretise`).
-2. Solve a goal task and a second task together (one sparse LU, two right-hand sides); compose them
-   zero-shot by linearity (``z`` of ``q1 + q2`` is ``z1 + z2``: an OR of the goals) and check the composition
-   against a direct solve.
+2. Solve a goal task and a second task together (one sparse LU, two right-hand sides) into a
+   :class:`hlmdp.tasks.TaskBasis`; compose their OR zero-shot (``q1 + q2 = Q_B w`` with ``w = (1, 1)``, so
+   ``z = Z w``, Eqn 3.2) and check the composition against a direct solve of ``q1 + q2``.
 3. Execute the goal in simulation from several random starts with every executor (``resample``, ``greedy``,
    ``target``, ``replay``) and a random-control baseline, and the composed goal with ``--composed-executor``.
-4. Write ``DIR/summary.json``, desirability heat-maps (PNG), MP4/GIF videos, and print a short table.
+4. For scenes with a subtask rank (``point_mass_four_rooms``: 4), distil NMF subtasks from the full
+   singleton-goal task basis (:class:`hlmdp.subtasks.SubtaskNMF`) and check whether the rooms emerge.
+5. Write ``DIR/summary.json``, desirability heat-maps (PNG), MP4/GIF videos, and print a short table.
 
 ``summary.json`` holds ``graph`` (cells, build_s, solve_s, ...), ``executors`` (``resample``, ``greedy``,
 ``target``, ``replay``: success, steps, seconds, fidelity (null without an intended cell), in_graph,
-predicted_steps), ``random`` and ``composed`` (same keys), the episodes, seeds and settings.
+predicted_steps), ``random`` and ``composed`` (same keys), ``subtasks`` (or null), the episodes, seeds and
+settings.
 """
 
 from __future__ import annotations
@@ -44,6 +47,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--K", type=int, default=32, help="sampled controls per macro-step for resample/greedy")
     p.add_argument("--max-steps", type=int, default=100, help="macro-step limit per episode")
     p.add_argument("--composed-executor", default="target", help="executor for the composed goal")
+    p.add_argument("--cells", default=None, help="grid override, e.g. 24,24,24 (default the scene's)")
+    p.add_argument(
+        "--samples", type=int, default=None, help="sampled macro-steps per cell (default the scene's)"
+    )
+    p.add_argument(
+        "--solver",
+        default="auto",
+        choices=["auto", "direct", "power", "inverse_power"],
+        help="z solver (auto: sparse LU up to 5000 cells, else power iteration)",
+    )
+    p.add_argument(
+        "--subtasks",
+        type=int,
+        default=None,
+        help="NMF rank of subtasks distilled from the full task basis (default the scene's; 0: none)",
+    )
     p.add_argument("--nthread", type=int, default=None, help="rollout threads (default min(2, cpus))")
     p.add_argument("--no-video", action="store_true", help="skip MP4/GIF rendering")
     p.add_argument(
@@ -53,7 +72,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
     summary = run_demo(
         args.scene,
         args.out,
@@ -66,6 +84,10 @@ def main(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         composed_executor=args.composed_executor,
         nthread=args.nthread,
+        cells=None if args.cells is None else tuple(int(c) for c in args.cells.split(",")),
+        samples=args.samples,
+        solver=args.solver,
+        subtasks=args.subtasks,
         video=not args.no_video,
         cache=not args.no_cache,
         quiet=args.quiet,
@@ -99,6 +121,10 @@ def format_table(summary: dict) -> str:
     lines.append(
         f"{'composed':<10} {_row(summary['composed'])}   ({summary['composed']['executor']}, OR of goals)"
     )
+    sub = summary.get("subtasks")
+    if sub:
+        extra = f", rooms ARI {sub['rooms_ari']:.2f}" if "rooms_ari" in sub else ""
+        lines.append(f"NMF subtasks k={sub['k']}: cells per subtask {list(sub['cells_per_subtask'])}{extra}")
     return "\n".join(lines)
 
 
@@ -115,6 +141,10 @@ def run_demo(
     max_steps: int = 100,
     composed_executor: str = "target",
     nthread: int | None = None,
+    cells: tuple[int, ...] | None = None,
+    samples: int | None = None,
+    solver: str = "auto",
+    subtasks: int | None = None,
     video: bool = True,
     cache: bool = True,
     quiet: bool | None = None,
@@ -123,6 +153,7 @@ def run_demo(
     from hlmdp.mujoco.discretise import discretise
     from hlmdp.mujoco.execute import EXECUTORS, execute, predicted_steps, random_starts
     from hlmdp.mujoco.scenes import scene
+    from hlmdp.tasks import TaskBasis
     from hlmdp.utils import versions, write_json
 
     t_start = time.perf_counter()
@@ -143,22 +174,34 @@ def run_demo(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
 
-    overrides = {"samples": max(8, sc.samples // 4)} if quick else {}
+    overrides: dict[str, Any] = {"samples": max(8, sc.samples // 4)} if quick else {}
+    if cells is not None:
+        overrides["cells"] = cells
+    if samples is not None:
+        overrides["samples"] = samples
     graph = discretise(scene_name, cache=cache, nthread=nthread, quiet=quiet, **overrides)
     lm = graph.lmdp
     r1, r2 = sc.tasks[task], sc.tasks[compose]
     cells1, cells2 = graph.region_cells(r1), graph.region_cells(r2)
     q1, q2 = lm.goal(cells1), lm.goal(cells2)
 
+    # Sparse LU fill-in grows fast on 3-D grids (~15 s at 14k cells); power iteration converges quickly
+    # there because every step leaves to a shadow with probability alpha / (1 + alpha).
+    method = solver if solver != "auto" else ("direct" if graph.n <= 5000 else "power")
     t0 = time.perf_counter()
-    Z = lm.solve(np.stack([q1, q2], axis=1))  # one LU factorisation, two tasks (the task basis)
+    Z = lm.solve(np.stack([q1, q2], axis=1), method=method)  # two tasks at once (the task basis)
     solve_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    lm.solve(q1)  # re-solve with the cached factorisation
+    lm.solve(q1, method=method)  # re-solve (the direct solver reuses its cached factorisation)
     resolve_s = time.perf_counter() - t0
+    residual = max(lm.residual(Z[:, 0], q1), lm.residual(Z[:, 1], q2))
     z1 = Z[:, 0]
-    z_or = Z[:, 0] + Z[:, 1]  # zero-shot OR composition (linearity of z in q_B)
-    z_direct = lm.solve(q1 + q2)
+    # Zero-shot OR composition from the two-task basis (Eqn 3.2: q_B = Q_B w => z_I = Z w, here w = (1, 1)),
+    # checked against solving the composed task directly.
+    basis = TaskBasis(lm, Z[: lm.n_interior], np.stack([q1, q2], axis=1), names=[task, compose])
+    comp = basis.compose(q1 + q2)
+    z_or = comp.z
+    z_direct = lm.solve(q1 + q2, method=method)
     comp_err = float(np.max(np.abs(z_or - z_direct) / np.maximum(np.abs(z_direct), 1e-300)))
 
     ss = np.random.SeedSequence(seed)
@@ -195,6 +238,9 @@ def run_demo(
         "reached": reached,
     }
 
+    k = sc.subtasks if subtasks is None else subtasks
+    sub = _subtasks(graph, sc, k, out, seed=seed) if k > 0 else None
+
     files = _write_figures(
         out, graph, sc, (task, compose), z1, z_or, results["greedy"], ep_c, quick=quick, video=video
     )
@@ -208,6 +254,8 @@ def run_demo(
             "from_cache": graph.from_cache,
             "solve_s": solve_s,
             "resolve_s": resolve_s,
+            "solver": method,
+            "solve_residual": residual,
             "successors_mean": graph.report["successors_mean"],
             "self_loop_share": graph.report["self_loop_share"],
             "unreached": graph.report["unreached"],
@@ -227,11 +275,14 @@ def run_demo(
             "compose": compose,
             "compose_label": r2.label,
             "compose_cells": len(cells2),
+            "composition_weights": comp.w,
+            "composition_task_error": comp.error,
             "composition_max_rel_error": comp_err,
         },
         "executors": {k: metrics[k] for k in EXECUTORS if k != "random"},
         "random": metrics["random"],
         "composed": composed,
+        "subtasks": sub,
         "episodes": E,
         "seeds": {"demo": seed, "graph": graph.settings.seed},
         "settings": {"K": K, "max_steps": max_steps, "quick": quick, "macro_step_s": _macro_s(graph)},
@@ -242,6 +293,70 @@ def run_demo(
     summary["total_s"] = time.perf_counter() - t_start
     write_json(out / "summary.json", summary)
     return summary
+
+
+def _subtasks(graph, sc, k: int, out: Path, *, seed: int) -> dict:
+    """NMF subtasks of the full (singleton-goal) task basis; do the scene's rooms emerge?
+
+    The basis is dense ``(n, n)``, so this is for graphs of a few thousand cells at most. Each cell is
+    labelled by its strongest subtask (``argmax_j D[s, j]``); with rooms defined, the labels of the cells
+    inside rooms are compared with the rooms (adjusted Rand index; 1 = the rooms exactly).
+    """
+    from sklearn.metrics import adjusted_rand_score
+
+    from hlmdp.mujoco.render import heatmap_png
+    from hlmdp.subtasks import SubtaskNMF
+    from hlmdp.tasks import TaskBasis
+
+    if graph.n > 5000:
+        raise ValueError(f"NMF subtasks need the dense {graph.n} x {graph.n} task basis; use --subtasks 0")
+    t0 = time.perf_counter()
+    basis = TaskBasis.from_lmdp(graph.lmdp)
+    nmf = SubtaskNMF(k, random_state=seed, max_iter=300).fit(basis.Z)
+    fit_s = time.perf_counter() - t0
+    labels = nmf.D_.argmax(axis=1)
+    res: dict[str, Any] = {
+        "k": k,
+        "fit_s": fit_s,
+        "reconstruction_err": float(nmf.reconstruction_err_),
+        "cells_per_subtask": np.bincount(labels, minlength=k).tolist(),
+    }
+    if sc.rooms:
+        model = graph.model
+        room = -np.ones(graph.n, dtype=np.int64)
+        for i, r in enumerate(sc.rooms.values()):
+            room[r.contains(model, graph.centres)] = i
+        inside = room >= 0
+        res["rooms_ari"] = float(adjusted_rand_score(room[inside], labels[inside]))
+        res["rooms"] = list(sc.rooms)
+        # for each subtask: the room holding most of its cells, and that share
+        best = [np.bincount(room[inside & (labels == j)], minlength=len(sc.rooms)) for j in range(k)]
+        res["subtask_room"] = [list(sc.rooms)[int(b.argmax())] if b.sum() else None for b in best]
+        res["subtask_room_share"] = [float(b.max() / b.sum()) if b.sum() else None for b in best]
+    files = []
+    if graph.grid.d == 2:
+        heatmap_png(graph, labels.astype(float), out / "subtasks.png", log=False, cmap="tab10",
+                    label="subtask (argmax of D)", title=f"{sc.name}: {k} NMF subtasks of the task basis",
+                    axes=_axes(graph, "point_mass" in getattr(sc, "tags", ("point_mass",))))  # fmt: skip
+        files.append("subtasks.png")
+    if "reacher" in getattr(sc, "tags", ()):
+        from hlmdp.mujoco.render import workspace_png
+
+        workspace_png(graph, labels.astype(float), out / "subtasks_workspace.png", log=False, cmap="tab10",
+                      label="subtask (argmax of D)", title=f"{sc.name}: {k} NMF subtasks on the workspace")  # fmt: skip
+        files.append("subtasks_workspace.png")
+    res["files"] = files
+    return res
+
+
+def _axes(graph, point_mass: bool) -> tuple[str, str]:
+    import mujoco
+
+    if point_mass:
+        return ("x (m)", "y (m)")
+    m = graph.model
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
+    return (f"{names[0]} (rad)", f"{names[1]} (rad)")
 
 
 def _macro_s(graph) -> float:
@@ -295,12 +410,8 @@ def _write_figures(out, graph, sc, tasks, z1, z_or, ep_goal, ep_comp, *, quick, 
     r1, r2 = sc.tasks[tasks[0]], sc.tasks[tasks[1]]
     n = graph.n
     point_mass = "point_mass" in sc.tags
-    import mujoco
-
-    m = graph.model
-    joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
     if graph.grid.d == 2:
-        axes = ("x (m)", "y (m)") if point_mass else (f"{joints[0]} (rad)", f"{joints[1]} (rad)")
+        axes = _axes(graph, point_mass)
         heatmap_png(graph, z1[:n], out / "heatmap_goal.png", title=f"{sc.name}: z of goal {tasks[0]!r}",
                     regions=[r1] if point_mass else [], trajectories=ep_goal.trajectories if point_mass else None,
                     axes=axes)  # fmt: skip

@@ -143,6 +143,8 @@ class Scene:
         walls: True when box geoms named ``wall*`` block the cells whose centre they cover.
         samples: sampled macro-steps per cell.
         tasks: name -> region.
+        rooms: name -> region of each room (for checking whether NMF subtasks find them).
+        subtasks: NMF rank the demo distils from the full task basis (0: none).
         tags: dm_control-style tags.
     """
 
@@ -158,12 +160,20 @@ class Scene:
     walls: bool = False
     samples: int = 64
     tasks: dict[str, Region] = field(default_factory=dict)
+    rooms: dict[str, Region] = field(default_factory=dict)
+    subtasks: int = 0
     tags: tuple[str, ...] = ()
 
     def settings(self, **overrides: Any):
         """The discretiser's :class:`~hlmdp.mujoco.discretise.Settings` for this scene (with overrides)."""
+        import dataclasses
+
         from hlmdp.mujoco.discretise import Settings
 
+        known = {f.name for f in dataclasses.fields(Settings)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"unknown discretisation setting(s) {unknown}; settings are {sorted(known)}")
         kw = dict(
             cells=self.cells,
             lo=self.lo,
@@ -232,6 +242,13 @@ register(
             "corner_bl": BoxRegion((-0.3, -0.3), (-0.3 + 3 * _C, -0.3 + 3 * _C), "bottom-left room corner"),
             "room_tl": BoxRegion((-0.3, 0.012), (-0.012, 0.3), "top-left room"),
         },
+        rooms={
+            "TL": BoxRegion((-0.3, 0.012), (-0.012, 0.3), "top-left room"),
+            "TR": BoxRegion((0.012, 0.012), (0.3, 0.3), "top-right room"),
+            "BL": BoxRegion((-0.3, -0.3), (-0.012, -0.012), "bottom-left room"),
+            "BR": BoxRegion((0.012, -0.3), (0.3, -0.012), "bottom-right room"),
+        },
+        subtasks=4,
         tags=("point_mass", "2d", "walls"),
         **_PM,
     )
@@ -252,6 +269,7 @@ register(
             "target": TargetRegion((0.1, 0.1), 0.05, label="target at (.1, .1), r .05"),
             "target_b": TargetRegion((-0.15, -0.05), 0.05, label="target at (-.15, -.05), r .05"),
         },
+        subtasks=4,
         tags=("reacher", "2d"),
     )
 )
@@ -263,9 +281,9 @@ register(
         lo=(-np.pi, -150 * _DEG, -150 * _DEG),
         hi=(np.pi, 150 * _DEG, 150 * _DEG),
         wrap=(True, False, False),
-        hold=5,
-        brake=30,
-        samples=32,
+        hold=6,
+        brake=8,
+        samples=64,
         tasks={
             "target": TargetRegion((0.1, 0.1), 0.05, label="target at (.1, .1), r .05"),
             "target_b": TargetRegion((-0.15, -0.05), 0.05, label="target at (-.15, -.05), r .05"),
