@@ -1,0 +1,347 @@
+"""The online multitask LMDP (Alg. 2, Sec. 4.3) and the deep-hierarchy agent (Sec. 6.5, A.6), batched over runs.
+
+Each run keeps (shapes for ``R`` runs, base layer with ``n_i`` interior / ``n_b`` boundary states and ``k``
+subtasks):
+
+* ``z`` ``(R, n_states)`` — the base estimate ``z^base``, learned by flat z-learning (the parent class);
+* ``q_hat`` ``(R, n_b)`` — the boundary-reward estimate ``q̂_B``: the prior (optimistic ``1``, Alg. 2
+  line 5) until a boundary state is entered, then the observed ``q_B(s')`` (Eqn 4.10);
+* ``q_T`` ``(R, k)`` — the subtask rewards in-painted by the higher layer (Eqn 4.6), ``0`` at task start;
+* ``w`` ``(R, k)`` — library weights refitted whenever ``q̂_B`` or ``q_T`` changes (Eqn 4.7);
+* ``z_hl`` ``(R, n_states)`` — the library estimate ``[Z w; Q w]`` (clipped at 0): the exact base-layer
+  desirability of the composed boundary task ``Q w`` (Eqn 3.2). Decision: the subtask rows of Eqn 4.7
+  (``Q_T = I``, the one-hot extensions of Sec. 4.2) shape ``w`` only; ``z_hl`` lives on base states.
+
+Next states are drawn from ``u ∝ p * z_eff`` with the effective controller (SPEC section 5)::
+
+    narrative (default): z_eff = (1 - a) z_base + a z_hl     # a = learning rate: library first, flat at the end
+    literal (Eqn 4.8, gamma = a): z_eff = a z_base + (1 - a) z_hl
+
+**Subtask transitions** (the augmented LMDP of Eqn 4.2, ``P_IT = alpha D``, rows renormalised) take no
+time (Sec. 4.2): at each step a run first decides whether it enters a subtask state; if it does, the higher
+layer is consulted (``q_T`` in-painted, ``w`` refitted, ``z_hl`` recomputed) and the run then makes its
+ordinary move from the same base state under the updated ``z_eff``. ``consult`` says how the subtask entry
+is decided (the thesis leaves it open; under the literal reading with ``q_T = 0`` and controlled dynamics a
+subtask state is never entered):
+
+* ``"passive"`` (default): with the passive probability ``sum_t P_IT[s, t] / (1 + sum_t P_IT[s, t])``;
+* ``"every"``: at every step;
+* ``"controlled"``: with the controlled probability, subtask state ``t`` valued at its current ``q_T[t]``
+  (so with ``q_T = 0`` at task start the higher layer is never consulted and ``z_hl`` is the fit to ``q̂_B``).
+
+**Consultation** (``read`` = how the higher layer's current state is read from base state ``s``):
+``"entered"`` (default) the subtask state drawn from ``P_IT[s] / sum``, ``"argmax"`` its most likely one,
+``"soft"`` the belief ``P_IT[s] / sum`` itself. The top layer is solved exactly under ``q̂_B`` (every layer's
+boundary is the base boundary, :mod:`hlmdp.hierarchy`); going down, layer ``l``'s controlled minus passive
+transition at its current state, ``d = u^l - p^l`` over its states ``[T_l | B]``, gives the subtask rewards of
+layer ``l - 1``: ``q_T = max(d_T, 0) / ||d||`` (Eqn 4.6, ``mu = 1/||u - p||``); layer ``l - 1`` then fits its
+library to ``[q̂_B; q_T]`` and its desirability ``[Z w; Q w]`` is passed down in turn (the deep agent). With one
+layer this is the online MLMDP of Alg. 2.
+
+``fit``: ``"plain"`` ``min ||[Q; I] w - [q̂_B; q_T]||`` (Eqn 4.7); ``"weighted"`` the boundary rows weighted by
+``Lambda = (I - M)^{-1} N`` (Eqn 3.6, fit in desirability space: ``min ||[Z; I] w - [Lambda q̂_B; q_T]||``);
+``"nnls"`` the plain problem with ``w >= 0`` (projected gradient, warm-started, ``nnls_iter`` steps).
+
+Randomness: the flat learner's stream is the one of :class:`ZLearning` for the same ``seed``; the subtask
+decisions draw from a separate child stream, so with ``library_weight=0`` the base agent's trajectory (and
+curve) is exactly the flat agent's.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hlmdp.hierarchy import Hierarchy, Library, higher_layer, task_basis
+from hlmdp.lmdp import LMDP
+
+try:  # the agents branch's flat learner; the stand-in follows AGENTS_API.md until it is merged
+    from hlmdp.agents.zlearning import Curves, ZLearning, learning_rate  # type: ignore[import-not-found]
+except ImportError:  # pragma: no cover - depends on the merge state
+    from hlmdp.agents._flat_stand_in import Curves, ZLearning, learning_rate
+
+__all__ = ["Curves", "DeepMLMDP", "OnlineMLMDP", "library_estimate"]
+
+WEIGHTINGS = ("narrative", "literal")
+FITS = ("plain", "weighted", "nnls")
+READS = ("entered", "argmax", "soft")
+CONSULTS = ("passive", "every", "controlled")
+
+
+def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+    return value
+
+
+def library_estimate(
+    lm: LMDP, library: Library, q_hat_B: Any, q_T: Any = None, *, fit: str = "plain"
+) -> np.ndarray:
+    """The library estimate ``z_hl`` of one task (Eqn 4.7 then ``z = Z w``).
+
+    Args:
+        lm: the layer the library belongs to.
+        library: its :class:`~hlmdp.hierarchy.Library`.
+        q_hat_B: ``(n_boundary,)`` boundary-reward estimate.
+        q_T: ``(k,)`` subtask rewards, or None to fit the boundary rows only (Eqn 3.3).
+        fit: ``"plain"`` / ``"weighted"`` / ``"nnls"`` as in :class:`OnlineMLMDP`.
+
+    Returns:
+        ``(n_states,)`` ``[Z w; Q w]`` clipped at 0. With the full library (``Library.from_task_basis``) and
+        the true ``q_B`` this is the exact ``z``.
+    """
+    _check_choice("fit", fit, FITS)
+    q = lm.check_task(q_hat_B)
+    if q.ndim != 1:
+        raise ValueError(f"q_hat_B must be one task of shape ({lm.n_boundary},), got {q.shape}")
+    rows_A, rows_b = [library.Q], [q]
+    if fit == "weighted":
+        rows_A, rows_b = [library.Z], [task_basis(lm) @ q]
+    if q_T is not None:
+        q_T = np.asarray(q_T, dtype=np.float64)
+        if q_T.shape != (library.k,):
+            raise ValueError(f"q_T must have shape ({library.k},), got {q_T.shape}")
+        rows_A.append(np.eye(library.k))
+        rows_b.append(q_T)
+    A, b = np.vstack(rows_A), np.concatenate(rows_b)
+    if fit == "nnls":
+        from scipy.optimize import nnls
+
+        w = nnls(A, b)[0]
+    else:
+        w = np.linalg.lstsq(A, b, rcond=None)[0]
+    return np.maximum(np.concatenate([library.Z @ w, library.Q @ w]), 0.0)
+
+
+class _Layer:
+    """Dense per-layer arrays for the consultation (all small: ``k_l x (k_l + n_b)``)."""
+
+    def __init__(self, lm: LMDP, lib: Library | None, fit: str, has_subtask_rows: bool = True) -> None:
+        self.lm = lm
+        self.P = lm.P[: lm.n_interior].toarray()  # (n_l, n_l + n_b)
+        self.lib = lib
+        if lib is None:  # top layer: solved exactly
+            self.G = task_basis(lm)  # (n_l, n_b)
+            return
+        k = lib.k
+        # rows P_IT[s] / sum: the belief over the next layer's states from a state of this layer
+        self.read = lib.P_IT / lib.P_IT.sum(axis=1, keepdims=True)
+        tot = lib.P_IT.sum(axis=1)
+        self.p_enter = tot / (1.0 + tot)  # passive probability of entering any subtask state
+        self.Lam = task_basis(lm) if fit == "weighted" else None
+        A_B = lib.Z if fit == "weighted" else lib.Q
+        self.A = np.vstack([A_B, np.eye(k)])
+        self.pinv = np.linalg.pinv(self.A)  # (k, rows)
+        self.gram = self.A.T @ self.A
+        self.lip = float(np.linalg.eigvalsh(self.gram).max())
+
+
+class OnlineMLMDP(ZLearning):
+    """Online (and deep) multitask LMDP agents: ``runs`` independent runs advanced together.
+
+    Args:
+        lm: the base LMDP (must be ``hierarchy.layers[0]``'s shape).
+        runs: number of independent runs.
+        hierarchy: a :class:`~hlmdp.hierarchy.Hierarchy` (its depth sets shallow vs deep) or a single
+            :class:`~hlmdp.hierarchy.Library` of ``lm`` (one layer; its higher layer is built here).
+        seed: int | Generator | None.
+        sampling, weighted, alpha0, decay: as :class:`ZLearning` (controlled sampling is what makes the
+            library matter; ``weighted`` is the importance weight of the base update).
+        weighting: ``"narrative"`` (SPEC default) or ``"literal"`` (Eqn 4.8 with ``gamma = a``).
+        prior: initial ``q̂_B`` for every boundary state (optimistic 1, Alg. 2).
+        fit: ``"plain"`` | ``"weighted"`` | ``"nnls"``.
+        read: ``"entered"`` | ``"argmax"`` | ``"soft"``.
+        consult: ``"passive"`` | ``"every"`` | ``"controlled"``.
+        library_weight: None (the schedule of ``weighting``) or a constant weight of ``z_hl`` in ``z_eff``
+            (0 gives the flat agent exactly).
+        nnls_iter: projected-gradient steps per ``"nnls"`` refit.
+
+    Attributes (besides the parent's ``z``, ``epoch``): ``q_hat``, ``q_T``, ``w``, ``z_hl``, ``consults``
+    (``(runs,)`` number of higher-layer consultations in the current task).
+    """
+
+    def __init__(
+        self,
+        lm: LMDP,
+        runs: int,
+        hierarchy: Hierarchy | Library,
+        *,
+        seed: Any = None,
+        sampling: str = "controlled",
+        weighted: bool = True,
+        alpha0: float = 1.0,
+        decay: float = 0.05,
+        weighting: str = "narrative",
+        prior: float = 1.0,
+        fit: str = "plain",
+        read: str = "entered",
+        consult: str = "passive",
+        library_weight: float | None = None,
+        nnls_iter: int = 100,
+    ) -> None:
+        self._weighting = _check_choice("weighting", weighting, WEIGHTINGS)
+        self._fit = _check_choice("fit", fit, FITS)
+        self._read = _check_choice("read", read, READS)
+        self._consult_mode = _check_choice("consult", consult, CONSULTS)
+        if not (np.isfinite(prior) and 0 <= prior <= 1):
+            raise ValueError(f"prior (initial q̂_B) must lie in [0, 1], got {prior}")
+        if library_weight is not None and not 0 <= library_weight <= 1:
+            raise ValueError(f"library_weight must be None or in [0, 1], got {library_weight}")
+        if isinstance(hierarchy, Library):
+            hierarchy = Hierarchy([lm, higher_layer(lm, hierarchy.P_IT)], [hierarchy])
+        if not isinstance(hierarchy, Hierarchy):
+            raise TypeError(f"hierarchy must be a Hierarchy or a Library, got {type(hierarchy).__name__}")
+        base = hierarchy.layers[0]
+        if (base.n_interior, base.n_boundary) != (lm.n_interior, lm.n_boundary):
+            raise ValueError(
+                f"the hierarchy's base layer has {base.n_interior} interior / {base.n_boundary} boundary states, "
+                f"lm has {lm.n_interior} / {lm.n_boundary}: build the hierarchy on lm"
+            )
+        super().__init__(
+            lm, runs, seed=seed, sampling=sampling, weighted=weighted, alpha0=alpha0, decay=decay
+        )
+        self._alpha0, self._decay = float(alpha0), float(decay)
+        self._prior = float(prior)
+        self._library_weight = library_weight
+        self._nnls_iter = int(nnls_iter)
+        self.hierarchy = hierarchy
+        self._layers = [
+            _Layer(L, lib, fit) for L, lib in zip(hierarchy.layers[:-1], hierarchy.libraries, strict=True)
+        ]
+        self._layers.append(_Layer(hierarchy.layers[-1], None, fit))
+        # Separate stream for subtask decisions: the base trajectory stays the flat agent's under library_weight=0.
+        if isinstance(seed, np.random.Generator):
+            self._rng_hl = seed.spawn(1)[0]
+        else:
+            self._rng_hl = np.random.default_rng(
+                np.random.SeedSequence(seed).spawn(1)[0] if seed is not None else None
+            )
+        R, k = self.runs, hierarchy.libraries[0].k
+        self._q_true = np.zeros(lm.n_boundary)
+        self.q_hat = np.full((R, lm.n_boundary), self._prior)
+        self.q_T = np.zeros((R, k))
+        self.w = np.zeros((R, k))
+        self.z_hl = np.zeros((R, lm.n_states))
+        self.consults = np.zeros(R, dtype=np.int64)
+
+    # ------------------------------------------------------------------------------- task set-up
+    def set_task(self, q_B: Any, z0: Any = None) -> None:
+        """New task: resets ``z`` (parent), ``q̂_B`` to the prior, ``q_T`` to 0 and refits ``z_hl``."""
+        super().set_task(q_B, z0)
+        self._q_true = self.lm.check_task(q_B)
+        R = self.runs
+        self.q_hat = np.full((R, self.lm.n_boundary), self._prior)
+        self.q_T[:] = 0.0
+        self.w[:] = 0.0
+        self.consults[:] = 0
+        everyone = np.arange(R)
+        self.w = self._fit_w(0, self.q_hat, self.q_T, self.w)
+        self.z_hl[everyone] = self._compose(0, self.w)
+
+    # ------------------------------------------------------------------------------ the library
+    def _fit_w(self, layer: int, q_hat: np.ndarray, q_T: np.ndarray, w0: np.ndarray) -> np.ndarray:
+        L = self._layers[layer]
+        top = q_hat @ L.Lam.T if self._fit == "weighted" else q_hat
+        b = np.hstack([top, q_T])  # (m, rows)
+        if self._fit != "nnls":
+            return b @ L.pinv.T
+        c = b @ L.A  # (m, k) = A^T b per run
+        w = np.maximum(w0, 0.0)
+        step = 1.0 / L.lip
+        for _ in range(self._nnls_iter):
+            w = np.maximum(w - step * (w @ L.gram - c), 0.0)
+        return w
+
+    def _compose(self, layer: int, w: np.ndarray) -> np.ndarray:
+        lib = self._layers[layer].lib
+        return np.maximum(np.hstack([w @ lib.Z.T, w @ lib.Q.T]), 0.0)
+
+    def _mix_weight(self, runs_idx: np.ndarray) -> np.ndarray:
+        if self._library_weight is not None:
+            return np.full(runs_idx.size, float(self._library_weight))
+        a = learning_rate(self.epoch[runs_idx], self._alpha0, self._decay)
+        return a if self._weighting == "narrative" else 1.0 - a
+
+    def effective_z(self, runs_idx: Any = None) -> np.ndarray:
+        """``z_eff`` ``(m, n_states)`` of the given runs (all by default) under the current mixing weight."""
+        idx = np.arange(self.runs) if runs_idx is None else np.asarray(runs_idx)
+        lam = self._mix_weight(idx)[:, None]
+        return (1.0 - lam) * self.z[idx] + lam * self.z_hl[idx]
+
+    def _read_state(self, belief: np.ndarray) -> np.ndarray:
+        if self._read == "soft":
+            return belief
+        if self._read == "argmax":
+            t = belief.argmax(axis=1)
+        else:
+            c = np.cumsum(belief, axis=1)
+            t = (self._rng_hl.random(belief.shape[0])[:, None] * c[:, -1:] > c).sum(axis=1)
+            t = np.minimum(t, belief.shape[1] - 1)
+        out = np.zeros_like(belief)
+        out[np.arange(belief.shape[0]), t] = 1.0
+        return out
+
+    def _consult(self, idx: np.ndarray, s: np.ndarray) -> None:
+        """Higher-layer consultation for runs ``idx`` at base states ``s``: in-paint, refit, recompose."""
+        layers = self._layers
+        depth = len(layers) - 1
+        beliefs = [None, self._read_state(layers[0].read[s])]
+        for l in range(1, depth):
+            beliefs.append(self._read_state(beliefs[l] @ layers[l].read))
+        q_hat = self.q_hat[idx]
+        z = np.hstack([q_hat @ layers[depth].G.T, q_hat])  # exact top-layer desirability under q̂_B
+        w = None
+        for l in range(depth, 0, -1):
+            P, b = layers[l].P, beliefs[l]
+            Pz = z @ P.T  # (m, k_l): normalisers of u at each higher state
+            ok = Pz > 0
+            c = np.where(ok, b / np.where(ok, Pz, 1.0), 0.0)
+            bp = b @ P
+            diff = (c @ P) * z - np.where(ok.any(axis=1, keepdims=True), bp, 0.0)
+            norm = np.linalg.norm(diff, axis=1, keepdims=True)
+            k_l = layers[l].lm.n_interior
+            q_T = np.where(norm > 0, np.maximum(diff[:, :k_l], 0.0) / np.where(norm > 0, norm, 1.0), 0.0)
+            w0 = self.w[idx] if l == 1 else np.zeros((idx.size, k_l))
+            w = self._fit_w(l - 1, q_hat, q_T, w0)
+            if l > 1:
+                z = self._compose(l - 1, w)
+        self.q_T[idx] = q_T
+        self.w[idx] = w
+        self.z_hl[idx] = self._compose(0, w)
+        self.consults[idx] += 1
+
+    # ------------------------------------------------------------------------------------ hooks
+    def sampling_z(self, states: np.ndarray, runs_idx: np.ndarray) -> np.ndarray:
+        lay = self._layers[0]
+        if self._consult_mode == "every":
+            go = np.ones(states.size, dtype=bool)
+        elif self._consult_mode == "passive":
+            go = self._rng_hl.random(states.size) < lay.p_enter[states]
+        else:
+            z_eff = self.effective_z(runs_idx)
+            P = self.lm.P[states]  # (m, n_states) sparse
+            base = np.asarray(P.multiply(z_eff).sum(axis=1)).ravel()
+            sub = (lay.lib.P_IT[states] * self.q_T[runs_idx]).sum(axis=1)
+            tot = base + sub
+            p = np.where(tot > 0, sub / np.where(tot > 0, tot, 1.0), 0.0)
+            go = self._rng_hl.random(states.size) < p
+        if go.any():
+            self._consult(runs_idx[go], states[go])
+        return self.effective_z(runs_idx)
+
+    def on_transition(
+        self, runs_idx: np.ndarray, s: np.ndarray, s_next: np.ndarray, alpha: np.ndarray
+    ) -> None:
+        n_i = self.lm.n_interior
+        hit = s_next >= n_i
+        if not hit.any():
+            return
+        r, b = runs_idx[hit], s_next[hit] - n_i
+        self.q_hat[r, b] = self._q_true[b]  # Eqn 4.10
+        self.w[r] = self._fit_w(0, self.q_hat[r], self.q_T[r], self.w[r])
+        self.z_hl[r] = self._compose(0, self.w[r])
+
+
+#: The deep agent is the same execution model on a hierarchy of depth > 1 (preferences passed down layer by layer).
+DeepMLMDP = OnlineMLMDP
