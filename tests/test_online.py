@@ -46,7 +46,9 @@ def test_agent_fit_with_known_q_B_and_zero_subtask_rewards(rooms):
     agent.q_hat[:] = q
     agent.on_transition(np.arange(2), np.array([0, 0]), np.array([104, 104]), np.ones(2))
     # plain fit of [I; I] w = [q; 0] gives w = q / 2: half the exact z, the literal Alg. 2 reading
-    np.testing.assert_allclose(agent.z_hl[0], 0.5 * rooms.solve(q), atol=1e-9)
+    z = rooms.solve(q)
+    np.testing.assert_allclose(agent.z_hl[0, :104], 0.5 * z[:104], atol=1e-9)
+    np.testing.assert_array_equal(agent.z_hl[0, 104:], q)
 
 
 def test_zero_library_weight_is_flat_exactly(rooms, rooms_k4):

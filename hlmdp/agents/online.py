@@ -8,9 +8,12 @@ subtasks):
   line 5) until a boundary state is entered, then the observed ``q_B(s')`` (Eqn 4.10);
 * ``q_T`` ``(R, k)`` — the subtask rewards in-painted by the higher layer (Eqn 4.6), ``0`` at task start;
 * ``w`` ``(R, k)`` — library weights refitted whenever ``q̂_B`` or ``q_T`` changes (Eqn 4.7);
-* ``z_hl`` ``(R, n_states)`` — the library estimate ``[Z w; Q w]`` (clipped at 0): the exact base-layer
-  desirability of the composed boundary task ``Q w`` (Eqn 3.2). Decision: the subtask rows of Eqn 4.7
-  (``Q_T = I``, the one-hot extensions of Sec. 4.2) shape ``w`` only; ``z_hl`` lives on base states.
+* ``z_hl`` ``(R, n_states)`` — the library estimate: interior ``max(Z w, 0)`` (``Z`` the exact
+  desirabilities of the library tasks, so ``Z w`` is the desirability of the composed task ``Q w``, Eqn 3.2),
+  boundary ``q̂_B`` (by definition ``z_B = q_B``: the agent values an exit by what it knows of it, not by the
+  library's blurred reconstruction ``Q w``, which would pull it into exits it has seen to be non-goals).
+  Decision: the subtask rows of Eqn 4.7 (``Q_T = I``, the one-hot extensions of Sec. 4.2) shape ``w`` only;
+  ``z_hl`` lives on base states.
 
 Next states are drawn from ``u ∝ p * z_eff`` with the effective controller (SPEC section 5)::
 
@@ -35,7 +38,7 @@ subtask state is never entered):
 boundary is the base boundary, :mod:`hlmdp.hierarchy`); going down, layer ``l``'s controlled minus passive
 transition at its current state, ``d = u^l - p^l`` over its states ``[T_l | B]``, gives the subtask rewards of
 layer ``l - 1``: ``q_T = max(d_T, 0) / ||d||`` (Eqn 4.6, ``mu = 1/||u - p||``); layer ``l - 1`` then fits its
-library to ``[q̂_B; q_T]`` and its desirability ``[Z w; Q w]`` is passed down in turn (the deep agent). With one
+library to ``[q̂_B; q_T]`` and its desirability ``[Z w; q̂_B]`` is passed down in turn (the deep agent). With one
 layer this is the online MLMDP of Alg. 2.
 
 ``fit``: ``"plain"`` ``min ||[Q; I] w - [q̂_B; q_T]||`` (Eqn 4.7); ``"weighted"`` the boundary rows weighted by
@@ -88,7 +91,7 @@ def library_estimate(
         fit: ``"plain"`` / ``"weighted"`` / ``"nnls"`` as in :class:`OnlineMLMDP`.
 
     Returns:
-        ``(n_states,)`` ``[Z w; Q w]`` clipped at 0. With the full library (``Library.from_task_basis``) and
+        ``(n_states,)`` ``[max(Z w, 0); q̂_B]``. With the full library (``Library.from_task_basis``) and
         the true ``q_B`` this is the exact ``z``.
     """
     _check_choice("fit", fit, FITS)
@@ -111,7 +114,7 @@ def library_estimate(
         w = nnls(A, b)[0]
     else:
         w = np.linalg.lstsq(A, b, rcond=None)[0]
-    return np.maximum(np.concatenate([library.Z @ w, library.Q @ w]), 0.0)
+    return np.concatenate([np.maximum(library.Z @ w, 0.0), q])
 
 
 class _Layer:
@@ -213,6 +216,8 @@ class OnlineMLMDP(ZLearning):
         # Separate stream for subtask decisions: the base trajectory stays the flat agent's under library_weight=0.
         if isinstance(seed, np.random.Generator):
             self._rng_hl = seed.spawn(1)[0]
+        elif isinstance(seed, np.random.SeedSequence):
+            self._rng_hl = np.random.default_rng(seed.spawn(1)[0])
         else:
             self._rng_hl = np.random.default_rng(
                 np.random.SeedSequence(seed).spawn(1)[0] if seed is not None else None
@@ -237,7 +242,7 @@ class OnlineMLMDP(ZLearning):
         self.consults[:] = 0
         everyone = np.arange(R)
         self.w = self._fit_w(0, self.q_hat, self.q_T, self.w)
-        self.z_hl[everyone] = self._compose(0, self.w)
+        self.z_hl[everyone] = self._compose(0, self.w, self.q_hat)
 
     # ------------------------------------------------------------------------------ the library
     def _fit_w(self, layer: int, q_hat: np.ndarray, q_T: np.ndarray, w0: np.ndarray) -> np.ndarray:
@@ -253,9 +258,9 @@ class OnlineMLMDP(ZLearning):
             w = np.maximum(w - step * (w @ L.gram - c), 0.0)
         return w
 
-    def _compose(self, layer: int, w: np.ndarray) -> np.ndarray:
+    def _compose(self, layer: int, w: np.ndarray, q_hat: np.ndarray) -> np.ndarray:
         lib = self._layers[layer].lib
-        return np.maximum(np.hstack([w @ lib.Z.T, w @ lib.Q.T]), 0.0)
+        return np.hstack([np.maximum(w @ lib.Z.T, 0.0), q_hat])
 
     def _mix_weight(self, runs_idx: np.ndarray) -> np.ndarray:
         if self._library_weight is not None:
@@ -305,10 +310,10 @@ class OnlineMLMDP(ZLearning):
             w0 = self.w[idx] if l == 1 else np.zeros((idx.size, k_l))
             w = self._fit_w(l - 1, q_hat, q_T, w0)
             if l > 1:
-                z = self._compose(l - 1, w)
+                z = self._compose(l - 1, w, q_hat)
         self.q_T[idx] = q_T
         self.w[idx] = w
-        self.z_hl[idx] = self._compose(0, w)
+        self.z_hl[idx] = self._compose(0, w, q_hat)
         self.consults[idx] += 1
 
     # ------------------------------------------------------------------------------------ hooks
@@ -340,8 +345,55 @@ class OnlineMLMDP(ZLearning):
         r, b = runs_idx[hit], s_next[hit] - n_i
         self.q_hat[r, b] = self._q_true[b]  # Eqn 4.10
         self.w[r] = self._fit_w(0, self.q_hat[r], self.q_T[r], self.w[r])
-        self.z_hl[r] = self._compose(0, self.w[r])
+        self.z_hl[r] = self._compose(0, self.w[r], self.q_hat[r])
 
 
 #: The deep agent is the same execution model on a hierarchy of depth > 1 (preferences passed down layer by layer).
 DeepMLMDP = OnlineMLMDP
+
+
+def run_sequence(
+    agent: ZLearning, tasks: list[Any], epochs: int, max_steps: int, *, quiet: bool = True, desc: str = ""
+) -> Curves:
+    """Present ``tasks`` (each ``(n_boundary,)``) one after another, ``epochs`` each; curves concatenated.
+
+    Returns :class:`Curves` with ``steps`` / ``success`` of shape ``(runs, len(tasks) * epochs)``.
+    """
+    from hlmdp.utils import progress
+
+    steps, success = [], []
+    for q in progress(tasks, total=len(tasks), desc=desc or type(agent).__name__, quiet=quiet):
+        agent.set_task(q)
+        c = agent.train(epochs, max_steps)
+        steps.append(c.steps)
+        success.append(c.success)
+    return Curves(steps=np.concatenate(steps, axis=1), success=np.concatenate(success, axis=1))
+
+
+def expected_episode_steps(lm: LMDP, z: Any, q_B: Any, max_steps: int) -> dict:
+    """Expected episode length of the controller ``u ∝ p z`` under the experiments' metric.
+
+    Starts uniform over interior states; an episode ending in a goal boundary (``q_B > 0``) after ``t``
+    steps counts ``t``; a non-goal boundary or no boundary within ``max_steps`` counts ``max_steps``
+    (appendix A.4). Exact (distribution propagated ``max_steps`` times), no sampling.
+
+    Returns:
+        dict with ``mean_steps`` and ``p_goal`` (probability of reaching a goal within ``max_steps``).
+    """
+    from hlmdp.solvers import controlled
+
+    q_B = lm.check_task(q_B)
+    U = controlled(lm.P, np.asarray(z, dtype=np.float64)).tocsr()
+    n_i = lm.n_interior
+    U_II, U_IB = U[:n_i, :n_i].T.tocsr(), U[:n_i, n_i:].T.tocsr()
+    goal = q_B > 0
+    d = np.full(n_i, 1.0 / n_i)
+    total, p_goal = 0.0, 0.0
+    for t in range(1, max_steps + 1):
+        exits = U_IB @ d
+        g = exits[goal].sum()
+        total += t * g + max_steps * exits[~goal].sum()
+        p_goal += g
+        d = U_II @ d
+    total += max_steps * d.sum()
+    return {"mean_steps": float(total), "p_goal": float(p_goal)}
