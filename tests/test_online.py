@@ -163,3 +163,17 @@ def test_bad_options(rooms, rooms_k4):
         OnlineMLMDP(corridor(5), 1, rooms_k4)
     with pytest.raises(ValueError, match="q_T must have shape"):
         library_estimate(rooms, rooms_k4.libraries[0], rooms.goal(0), q_T=np.zeros(3))
+
+
+def test_expected_episode_steps_matches_simulation(rooms):
+    from hlmdp.agents.online import expected_episode_steps
+
+    q = rooms.goal(rooms.meta["corners"]["TL"])
+    z = rooms.solve(q)
+    exact = expected_episode_steps(rooms, z, q, 100)
+    # simulate the same controller: flat learner with z0 = z* and learning rate 0 never changes z
+    agent = ZLearning(rooms, 400, seed=3, alpha0=0.0)
+    agent.set_task(q, z0=z)
+    c = agent.train(5, 100)
+    assert c.steps.mean() == pytest.approx(exact["mean_steps"], rel=0.05)
+    assert c.success.mean() == pytest.approx(exact["p_goal"], abs=0.01)
