@@ -44,3 +44,18 @@ def test_fig4_2_sensitivity_quick(experiments, tmp_path):
     assert "base" in var and "combination" in var and "goals=room" in var
     assert set(var["base"]["mean_steps"]) == {"flat", "k4"}
     assert (tmp_path / "fig4_2_sensitivity.png").exists()
+
+
+def test_fig6_4_quick(experiments, tmp_path):
+    rec = run_experiment(experiments["fig6_4"], tmp_path, quick=True)
+    res = rec["results"]
+    caps = res["caps"]
+    assert list(caps) == ["100"]
+    agents = caps["100"]["agents"]
+    assert set(agents) == {"flat", "L66", "L66-22-7"}
+    for a in agents.values():
+        assert len(a["curve"]) == 4 * rec["config"]["epochs"]
+        assert 0 < a["mean_steps"] <= 100
+    # the optimal controller from a uniform start needs ~77 steps even within a cap of 100
+    assert 50 < np.mean(caps["100"]["optimal_steps"]) < 100
+    assert (tmp_path / "fig6_4.png").exists()
