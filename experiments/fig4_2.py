@@ -12,15 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from hlmdp.agents import ZLearning
 from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate, run_sequence
 from hlmdp.domains import four_rooms
 from hlmdp.experiment import Experiment
 from hlmdp.hierarchy import Hierarchy
-
-try:
-    from hlmdp.agents import ZLearning
-except ImportError:  # agents branch not merged yet
-    from hlmdp.agents.online import ZLearning
 
 ROOM_OF_CORNER = {"TL": 0, "TR": 1, "BL": 2, "BR": 3}  # four_rooms meta["rooms"] labels
 

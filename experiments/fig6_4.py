@@ -11,15 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from hlmdp.agents import ZLearning
 from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, run_sequence
 from hlmdp.domains import ring
 from hlmdp.experiment import Experiment
 from hlmdp.hierarchy import Hierarchy
-
-try:
-    from hlmdp.agents import ZLearning
-except ImportError:  # agents branch not merged yet
-    from hlmdp.agents.online import ZLearning
 
 
 def _name(sizes):

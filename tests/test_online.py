@@ -171,9 +171,20 @@ def test_expected_episode_steps_matches_simulation(rooms):
     q = rooms.goal(rooms.meta["corners"]["TL"])
     z = rooms.solve(q)
     exact = expected_episode_steps(rooms, z, q, 100)
-    # simulate the same controller: flat learner with z0 = z* and learning rate 0 never changes z
-    agent = ZLearning(rooms, 400, seed=3, alpha0=0.0)
-    agent.set_task(q, z0=z)
-    c = agent.train(5, 100)
-    assert c.steps.mean() == pytest.approx(exact["mean_steps"], rel=0.05)
-    assert c.success.mean() == pytest.approx(exact["p_goal"], abs=0.01)
+    # reference path: Monte Carlo walkers under u = controlled(z*), non-goal exits count the cap
+    U = rooms.controlled(z).toarray()
+    cum = np.cumsum(U, axis=1)
+    rng = np.random.default_rng(3)
+    n = 4000
+    s = rng.integers(104, size=n)
+    steps = np.full(n, 100)
+    alive = np.ones(n, dtype=bool)
+    for t in range(1, 101):
+        nxt = (rng.random(n)[:, None] > cum[s]).sum(axis=1)
+        ended = alive & (nxt >= 104)
+        goal = ended & (q[np.minimum(nxt, 207) - 104] > 0)
+        steps[goal] = t
+        alive &= ~ended
+        s = np.where(alive, nxt, 0)
+    assert steps.mean() == pytest.approx(exact["mean_steps"], rel=0.05)
+    assert np.mean(steps < 100) == pytest.approx(exact["p_goal"], abs=0.01)

@@ -56,13 +56,9 @@ from typing import Any
 
 import numpy as np
 
+from hlmdp.agents.zlearning import Curves, ZLearning, learning_rate
 from hlmdp.hierarchy import Hierarchy, Library, higher_layer, task_basis
 from hlmdp.lmdp import LMDP
-
-try:  # the agents branch's flat learner; the stand-in follows AGENTS_API.md until it is merged
-    from hlmdp.agents.zlearning import Curves, ZLearning, learning_rate  # type: ignore[import-not-found]
-except ImportError:  # pragma: no cover - depends on the merge state
-    from hlmdp.agents._flat_stand_in import Curves, ZLearning, learning_rate
 
 __all__ = ["Curves", "DeepMLMDP", "OnlineMLMDP", "library_estimate"]
 
