@@ -59,3 +59,15 @@ def test_fig6_4_quick(experiments, tmp_path):
     # the optimal controller from a uniform start needs ~77 steps even within a cap of 100
     assert 50 < np.mean(caps["100"]["optimal_steps"]) < 100
     assert (tmp_path / "fig6_4.png").exists()
+
+
+def test_fig6_3_quick(experiments, tmp_path):
+    rec = run_experiment(experiments["fig6_3"], tmp_path, quick=True)
+    res = rec["results"]
+    assert res["sizes"] == [960, 15, 3]
+    assert set(res["purity"]["deep"]) == {"15", "3"} and set(res["purity"]["shallow"]) == {"3"}
+    for kind in ("deep", "shallow"):
+        for p in res["purity"][kind].values():
+            # a share of mass inside the best unit; coarser units hold at least as much
+            assert 0 < p["room"] <= p["house"] <= p["community"] <= 1
+    assert (tmp_path / "fig6_3.png").exists()
