@@ -142,7 +142,7 @@ QUICK = {"seeds": 2, "epochs": 15, "ks": [4, 12]}
 # ---------------------------------------------------------------------------------- sensitivity
 SENSITIVITY_BASE = {**BASE, "weightings": ["literal"]}
 FACTORS = {
-    "prior": [1.0, 0.5, 0.1],
+    "prior": [1.0, 0.5, 0.1, 0.0],  # 0 = the pessimistic initialisation of Sec. 4.3
     "fit": ["plain", "weighted", "nnls"],
     "weightings": [["literal"], ["narrative"]],
     "epochs": [150, 500, 1000],

@@ -75,6 +75,18 @@ def test_same_seed_same_curves(rooms, rooms_k4):
     np.testing.assert_array_equal(*runs)
 
 
+def test_shared_seed_sequence_is_not_consumed(rooms, rooms_k4):
+    # agents built one after another from one SeedSequence give the same numbers (no hidden spawn counter)
+    ss = np.random.SeedSequence([0, 1, 2])
+    q = rooms.goal(rooms.meta["corners"]["TR"])
+    curves = []
+    for _ in range(2):
+        a = OnlineMLMDP(rooms, 3, rooms_k4, seed=ss)
+        a.set_task(q)
+        curves.append(a.train(8, 100).steps)
+    np.testing.assert_array_equal(*curves)
+
+
 def test_narrative_weighting_anneals_to_base(rooms, rooms_k4):
     q = rooms.goal(rooms.meta["corners"]["TR"])
     agent = OnlineMLMDP(rooms, 3, rooms_k4, seed=1, decay=0.5)

@@ -136,6 +136,28 @@ class _Layer:
         self.lip = float(np.linalg.eigvalsh(self.gram).max())
 
 
+_HL_KEY = 0x484C  # spawn key of the subtask-decision stream ("HL")
+
+
+def _child_stream(seed: Any) -> np.random.Generator:
+    """The subtask-decision stream: a child of ``seed`` that never touches (or mutates) the parent's stream.
+
+    int or SeedSequence: the fixed child ``spawn_key + (0x484C,)`` (the same however many agents share the
+    seed); Generator: ``Generator.spawn`` (advances only its spawn counter); None: fresh entropy.
+    """
+    if isinstance(seed, np.random.Generator):
+        return seed.spawn(1)[0]
+    if isinstance(seed, np.random.SeedSequence):
+        return np.random.default_rng(
+            np.random.SeedSequence(
+                seed.entropy, spawn_key=(*seed.spawn_key, _HL_KEY), pool_size=seed.pool_size
+            )
+        )
+    if seed is None:
+        return np.random.default_rng()
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_HL_KEY,)))
+
+
 class OnlineMLMDP(ZLearning):
     """Online (and deep) multitask LMDP agents: ``runs`` independent runs advanced together.
 
@@ -210,14 +232,7 @@ class OnlineMLMDP(ZLearning):
         ]
         self._layers.append(_Layer(hierarchy.layers[-1], None, fit))
         # Separate stream for subtask decisions: the base trajectory stays the flat agent's under library_weight=0.
-        if isinstance(seed, np.random.Generator):
-            self._rng_hl = seed.spawn(1)[0]
-        elif isinstance(seed, np.random.SeedSequence):
-            self._rng_hl = np.random.default_rng(seed.spawn(1)[0])
-        else:
-            self._rng_hl = np.random.default_rng(
-                np.random.SeedSequence(seed).spawn(1)[0] if seed is not None else None
-            )
+        self._rng_hl = _child_stream(seed)
         R, k = self.runs, hierarchy.libraries[0].k
         self._q_true = np.zeros(lm.n_boundary)
         self.q_hat = np.full((R, lm.n_boundary), self._prior)
