@@ -60,26 +60,18 @@ def task_basis(lm: LMDP) -> np.ndarray:
 
 
 def _nmf(Z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """NMF ``Z ~ D W`` with SPEC section 4's settings (KL loss, ``init="nndsvdar"``, ``random_state=0``,
-    ``max_iter=100``, ``solver="mu"``). Private so the multitask branch's ``SubtaskNMF`` can replace it."""
+    """NMF ``Z ~ D W`` by :class:`hlmdp.subtasks.SubtaskNMF` with SPEC section 4's settings (KL loss,
+    ``init="nndsvdar"``, ``random_state=0``, ``max_iter=100``, ``solver="mu"``)."""
     import warnings
 
-    from sklearn.decomposition import NMF
-    from sklearn.exceptions import ConvergenceWarning
+    from hlmdp.solvers import ConvergenceWarning
+    from hlmdp.subtasks import SubtaskNMF
 
-    model = NMF(
-        n_components=k,
-        beta_loss="kullback-leibler",
-        init="nndsvdar",
-        solver="mu",
-        random_state=0,
-        max_iter=100,
-    )
     with warnings.catch_warnings():
-        # max_iter=100 is the thesis' setting; not converging there is expected, not an error.
+        # max_iter=100 is the thesis' setting (A.3); not converging there is expected, not an error.
         warnings.simplefilter("ignore", ConvergenceWarning)
-        D = model.fit_transform(Z)
-    return D, model.components_
+        nmf = SubtaskNMF(k).fit(Z)
+    return nmf.D_, nmf.W_
 
 
 def implied_boundary(lm: LMDP, z_I: np.ndarray) -> np.ndarray:
