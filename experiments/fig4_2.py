@@ -129,7 +129,7 @@ BASE = {
     "max_steps": 100,
     "agents": ["flat"],
     "ks": [4, 12, 52],
-    "weightings": ["narrative", "literal"],
+    "weightings": ["narrative", "literal", "geometric"],  # geometric: named variant (online.py docstring)
     "goals": "corner",
     "prior": 1.0,
     "fit": "plain",
@@ -137,14 +137,14 @@ BASE = {
     "consult": "passive",
     "alpha": 1.0,
 }
-QUICK = {"seeds": 2, "epochs": 15, "ks": [4, 12]}
+QUICK = {"seeds": 2, "epochs": 15, "ks": [4, 12], "weightings": ["narrative", "literal"]}
 
 # ---------------------------------------------------------------------------------- sensitivity
 SENSITIVITY_BASE = {**BASE, "weightings": ["literal"]}
 FACTORS = {
     "prior": [1.0, 0.5, 0.1, 0.0],  # 0 = the pessimistic initialisation of Sec. 4.3
     "fit": ["plain", "weighted", "nnls"],
-    "weightings": [["literal"], ["narrative"]],
+    "weightings": [["literal"], ["narrative"], ["geometric"]],
     "epochs": [150, 500, 1000],
     "goals": ["corner", "room"],
 }

@@ -105,6 +105,22 @@ def test_narrative_weighting_anneals_to_base(rooms, rooms_k4):
     np.testing.assert_allclose(literal.effective_z(), literal.z)  # Eqn 4.8 literal: base leads at a = 1
 
 
+def test_geometric_weighting_is_scale_free(rooms, rooms_k4):
+    q = rooms.goal(rooms.meta["corners"]["TR"])
+    agent = OnlineMLMDP(rooms, 2, rooms_k4, seed=4, weighting="geometric")
+    agent.set_task(q)
+    agent.train(6, 60)
+    a = learning_rate(agent.epoch, 1.0, 0.05)[:, None]
+    z_eff = agent.effective_z()
+    np.testing.assert_allclose(z_eff, agent.z ** (1 - a) * np.maximum(agent.z_hl, 1e-300) ** a, rtol=1e-12)
+    # scaling the library estimate scales z_eff by c^a per run: the controlled policy is unchanged
+    agent.z_hl *= 7.0
+    np.testing.assert_allclose(agent.effective_z(), z_eff * 7.0**a, rtol=1e-12)
+    U1 = rooms.controlled(z_eff[0]).toarray()
+    U2 = rooms.controlled(agent.effective_z()[0]).toarray()
+    np.testing.assert_allclose(U1, U2, atol=1e-12)
+
+
 def test_boundary_observation_updates_estimate(rooms, rooms_k4):
     q = rooms.goal(rooms.meta["corners"]["TL"])
     agent = OnlineMLMDP(rooms, 5, rooms_k4, seed=2, prior=1.0)

@@ -19,6 +19,14 @@ Next states are drawn from ``u ∝ p * z_eff`` with the effective controller (SP
 
     narrative (default): z_eff = (1 - a) z_base + a z_hl     # a = learning rate: library first, flat at the end
     literal (Eqn 4.8, gamma = a): z_eff = a z_base + (1 - a) z_hl
+    geometric (variant, not in the thesis): z_eff = z_base^(1 - a) * z_hl^a   # blend in value space
+
+The ``geometric`` variant follows from one first principle: the controlled policy ``u ∝ p z`` is invariant
+to a global scale of ``z``, so a blend of two estimates should be too. The arithmetic blend is not: the base
+estimate starts at ``z = 1`` everywhere (A.2) while ``z_hl`` is a desirability of order ``q_I^distance``, so
+the larger-magnitude term decides the policy whatever the weight. Blending values ``v = -log z`` linearly
+(``v_eff = (1 - a) v_base + a v_hl``) is scale-free and keeps the narrative's schedule (library first,
+flat at the end). ``z_hl`` is floored at ``1e-300`` so that a state the library rates 0 is not forbidden.
 
 **Subtask transitions** (the augmented LMDP of Eqn 4.2, ``P_IT = alpha D``, rows renormalised) take no
 time (Sec. 4.2): at each step a run first decides whether it enters a subtask state; if it does, the higher
@@ -62,7 +70,7 @@ from hlmdp.lmdp import LMDP
 
 __all__ = ["Curves", "DeepMLMDP", "OnlineMLMDP", "library_estimate"]
 
-WEIGHTINGS = ("narrative", "literal")
+WEIGHTINGS = ("narrative", "literal", "geometric")
 FITS = ("plain", "weighted", "nnls")
 READS = ("entered", "argmax", "soft")
 CONSULTS = ("passive", "every", "controlled")
@@ -169,7 +177,8 @@ class OnlineMLMDP(ZLearning):
         seed: int | Generator | None.
         sampling, weighted, alpha0, decay: as :class:`ZLearning` (controlled sampling is what makes the
             library matter; ``weighted`` is the importance weight of the base update).
-        weighting: ``"narrative"`` (SPEC default) or ``"literal"`` (Eqn 4.8 with ``gamma = a``).
+        weighting: ``"narrative"`` (SPEC default), ``"literal"`` (Eqn 4.8 with ``gamma = a``) or
+            ``"geometric"`` (variant: the narrative schedule blended in value space, module docstring).
         prior: initial ``q̂_B`` for every boundary state (optimistic 1, Alg. 2).
         fit: ``"plain"`` | ``"weighted"`` | ``"nnls"``.
         read: ``"entered"`` | ``"argmax"`` | ``"soft"``.
@@ -277,12 +286,16 @@ class OnlineMLMDP(ZLearning):
         if self._library_weight is not None:
             return np.full(runs_idx.size, float(self._library_weight))
         a = learning_rate(self.epoch[runs_idx], self._alpha0, self._decay)
-        return a if self._weighting == "narrative" else 1.0 - a
+        return 1.0 - a if self._weighting == "literal" else a
 
     def effective_z(self, runs_idx: Any = None) -> np.ndarray:
         """``z_eff`` ``(m, n_states)`` of the given runs (all by default) under the current mixing weight."""
         idx = np.arange(self.runs) if runs_idx is None else np.asarray(runs_idx)
         lam = self._mix_weight(idx)[:, None]
+        if self._weighting == "geometric":
+            z_hl = np.maximum(self.z_hl[idx], 1e-300)
+            with np.errstate(divide="ignore"):
+                return np.exp((1.0 - lam) * np.log(self.z[idx]) + lam * np.log(z_hl))
         return (1.0 - lam) * self.z[idx] + lam * self.z_hl[idx]
 
     def _read_state(self, belief: np.ndarray) -> np.ndarray:
