@@ -2,7 +2,7 @@
 
 Tasks Q1, Q3, Q2, Q4 (goals at positions 50, 150, 100, 200), ``epochs`` epochs each; agents flat and the
 online/deep MLMDP on hierarchies ``[66]``, ``[66, 22]``, ``[66, 22, 7]`` (the ``k^k = N`` heuristic), SPEC-default
-options. The thesis gives no step limit and 100 steps cannot show learning (the optimum needs about 108
+options (and the ``geometric`` weighting variant). The thesis gives no step limit and 100 steps cannot show learning (the optimum needs about 108
 from a uniform start), so every agent runs under each cap in ``caps`` (1000 and 300); the figure draws
 ``figure_cap`` (1000). R = ``len(seeds)`` runs batched with stream ``SeedSequence(seeds)``.
 """
@@ -43,10 +43,13 @@ def run(config, seeds, *, quiet):
     out = {}
     for cap in config["caps"]:
         agents = {}
-        for sizes in config["hierarchies"]:
-            name = _name(sizes)
+        runs = [
+            (sizes, w) for sizes in config["hierarchies"] for w in (config["weightings"] if sizes else [None])
+        ]
+        for sizes, weighting in runs:
+            name = _name(sizes) if weighting in (None, "narrative") else f"{_name(sizes)}_{weighting}"
             if sizes:
-                agent = OnlineMLMDP(lm, R, hierarchies[tuple(sizes)], seed=ss)
+                agent = OnlineMLMDP(lm, R, hierarchies[tuple(sizes)], seed=ss, weighting=weighting)
             else:
                 agent = ZLearning(lm, R, seed=ss)
             c = run_sequence(agent, tasks, E, cap, quiet=quiet, desc=f"{name} cap {cap}")
@@ -103,6 +106,14 @@ EXPERIMENT = Experiment(
         "caps": [1000, 300],
         "figure_cap": 1000,
         "hierarchies": [[], [66], [66, 22], [66, 22, 7]],
+        "weightings": ["narrative", "geometric"],  # geometric: the named variant of hlmdp.agents.online
     },
-    quick={"seeds": 2, "epochs": 3, "caps": [100], "figure_cap": 100, "hierarchies": [[], [66], [66, 22, 7]]},
+    quick={
+        "seeds": 2,
+        "epochs": 3,
+        "caps": [100],
+        "figure_cap": 100,
+        "hierarchies": [[], [66], [66, 22, 7]],
+        "weightings": ["narrative"],
+    },
 )
