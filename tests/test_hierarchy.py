@@ -160,3 +160,22 @@ def test_bad_factor(rooms):
         h.project(1, 0)
     with pytest.raises(ValueError, match="subtask j must be in"):
         h.project(0, 4)
+
+
+@pytest.mark.parametrize(
+    "name", ["four_rooms", "ring", "corridor", "nested_rooms", "hairpin", "taxi", "city"]
+)
+def test_every_domain_augments_and_abstracts(name):
+    from hlmdp.domains import make
+
+    lm = make(name)
+    k = 5
+    D = np.random.default_rng(0).random((lm.n_interior, k))
+    aug = augment(lm, D)
+    assert (aug.n_interior, aug.n_boundary) == (lm.n_interior, lm.n_boundary + k)
+    hi = higher_layer(lm, D)
+    assert (hi.n_interior, hi.n_boundary) == (k, lm.n_boundary)
+    hi2 = higher_layer(hi, np.random.default_rng(1).random((k, 2)))
+    assert (hi2.n_interior, hi2.n_boundary) == (2, lm.n_boundary)
+    # every interior row of the higher layer is a distribution over [T | B]
+    np.testing.assert_allclose(np.asarray(hi.P.sum(axis=1)).ravel(), 1.0, atol=1e-12)
