@@ -115,9 +115,11 @@ def heuristic_sizes(n: int) -> list[int]:
 
 
 def spectrum_rank(Z: np.ndarray) -> int:
-    """Rank by the Gavish-Donoho hard threshold with unknown noise: singular values above ``2.858 * median``."""
-    s = np.linalg.svd(Z, compute_uv=False)
-    return int(max(1, np.count_nonzero(s > 2.858 * np.median(s))))
+    """Rank by the Gavish-Donoho hard threshold with unknown noise (:func:`hlmdp.subtasks.gavish_donoho_rank`:
+    ``omega(beta) * median`` singular value, 2.858 for a square matrix); at least 1."""
+    from hlmdp.subtasks import gavish_donoho_rank
+
+    return int(max(1, gavish_donoho_rank(Z)))
 
 
 # -------------------------------------------------------------------------------- constructions

@@ -179,3 +179,14 @@ def test_every_domain_augments_and_abstracts(name):
     assert (hi2.n_interior, hi2.n_boundary) == (2, lm.n_boundary)
     # every interior row of the higher layer is a distribution over [T | B]
     np.testing.assert_allclose(np.asarray(hi.P.sum(axis=1)).ravel(), 1.0, atol=1e-12)
+
+
+def test_spectrum_sizes_follow_each_layers_threshold():
+    from hlmdp.hierarchy import spectrum_rank
+
+    lm = ring()
+    h = Hierarchy.build(lm, "spectrum")
+    assert h.depth >= 2 and h.sizes[0] == spectrum_rank(task_basis(lm))
+    for below, k in zip(h.layers[:-1], h.sizes, strict=True):
+        assert 2 <= k < below.n_interior
+        assert k == spectrum_rank(task_basis(below))
