@@ -190,11 +190,12 @@ def higher_layer(lm: LMDP, P_IT: Any, *, cost: str | float = "constant") -> LMDP
     aug = augment(lm, P_IT, alpha=1.0)
     n_i, n_b, k = lm.n_interior, lm.n_boundary, P_IT.shape[1]
     P_II = aug.P_II
-    exits = aug.P_IB.toarray()  # (n_i, n_b + k): base boundary, then subtask states
+    exits = aug.P_IB.tocsr()  # (n_i, n_b + k): base boundary, then subtask states
+    PIT = exits[:, n_b:].toarray()
     lu = spla.splu((sp.identity(n_i, format="csc") - P_II).tocsc())
-    X = lu.solve(exits)  # absorption probabilities into B and T from each interior state
-    PIT = exits[:, n_b:]
-    A = PIT.T @ X  # (k, n_b + k)
+    # P_IT^T (I - P_II)^{-1} needs only k right-hand sides of the transposed system, not n_b + k.
+    Y = lu.solve(PIT, trans="T")  # (n_i, k): Y^T = P_IT^T (I - P_II)^{-1}
+    A = np.asarray((exits.T @ Y).T)  # (k, n_b + k)
     P_TB, P_TT = A[:, :n_b], A[:, n_b:]
     top = np.hstack([P_TT, P_TB])
     top[top < 1e-15 * top.max()] = 0.0
@@ -210,8 +211,8 @@ def higher_layer(lm: LMDP, P_IT: Any, *, cost: str | float = "constant") -> LMDP
             r_I = np.log(lm.q_I)
         if not np.all(np.isfinite(r_I)):
             raise ValueError("cost='eqn4.5' needs q_I > 0 at every interior state")
-        occupancy = lu.solve(r_I)  # expected cumulative reward until absorption, from each state
-        q_T = np.exp(PIT.T @ occupancy / PIT.sum(axis=0))
+        # Y^T r_I = P_IT^T (I - P_II)^{-1} r_I: expected cumulative reward until absorption
+        q_T = np.exp(Y.T @ r_I / PIT.sum(axis=0))
     elif isinstance(cost, int | float) and not isinstance(cost, bool):
         if not 0 <= cost <= 1:
             raise ValueError(f"a constant higher-layer q_T must lie in [0, 1], got {cost}")
