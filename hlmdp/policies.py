@@ -307,6 +307,12 @@ class MuJoCoLMDPPolicy:
     * ``"resample"``: as greedy, but draw the sample with probability proportional to ``z`` of its landing cell.
     * ``"target"``: draw the next cell from ``u(.|s)`` and apply the stored graph control whose recorded
       displacement, added to the observed position, ends nearest that cell's centre (no look-ahead).
+    * ``"replay"``: draw the next cell from ``u(.|s)`` and replay the stored graph control whose recorded
+      start is nearest the observed position (no look-ahead).
+
+    The decision itself is :func:`hlmdp.mujoco.execute.choose_controls` on the state rebuilt from the
+    observation (``qpos``, ``qvel``; time and everything else at reset), so a policy and
+    :func:`hlmdp.mujoco.execute.execute` make the same choice from the same state and random stream.
 
     Tasks: a fixed goal region (point mass), or, for reachers (``reacher=True``), the target read from the
     last two observation entries: the goal cells are the joint-space cells whose fingertip can lie within
@@ -320,13 +326,13 @@ class MuJoCoLMDPPolicy:
         reacher: read the target from the observation.
         radius: target radius (reachers).
         macro: the env's steps are macro-steps.
-        executor: ``"greedy"``, ``"resample"`` or ``"target"``.
+        executor: ``"greedy"``, ``"resample"``, ``"target"`` or ``"replay"``.
         K: sampled controls per choice (greedy / resample).
         min_count: graph count of a well-sampled successor (greedy).
         seed: the policy's own random stream (sampled controls, cell draws).
     """
 
-    EXECUTORS = ("greedy", "resample", "target")
+    EXECUTORS = ("greedy", "resample", "target", "replay")
 
     def __init__(
         self,
@@ -495,42 +501,22 @@ class MuJoCoLMDPPolicy:
 
     def _choose(self, obs: np.ndarray, z: np.ndarray) -> np.ndarray:
         from hlmdp.mujoco.discretise import Simulator
-        from hlmdp.mujoco.execute import _interior_u, _pick_in_groups, _sample_rows
+        from hlmdp.mujoco.execute import choose_controls, interior_controlled
 
-        g, n, nq = self.graph, self.graph.n, self.nq
-        qpos, qvel = obs[:nq], obs[nq : 2 * nq]
-        s = g.locate(qpos[None])
-        lo, hi = self.ctrlrange[:, 0], self.ctrlrange[:, 1]
-        if self.executor == "target":
+        g, nq = self.graph, self.nq
+        U = None
+        if self.executor in ("target", "replay"):
             key = self._task_key
             if key not in self._U:
-                self._U[key] = _interior_u(g, z)
-            c_next = _sample_rows(self._U[key], s, self.rng)
-            a, b = g.group(s, c_next)
-            S = g.samples
-            goal = g.centres[c_next]
-            disp = g.grid.delta(S["end"], S["start"])
-
-            def score(idx):
-                land = qpos[None, None, :] + disp[idx]
-                return np.linalg.norm(g.grid.delta(land, goal[:, None, :]) / g.grid.width, axis=2)
-
-            return np.array(S["ctrl"][_pick_in_groups(a, b, score)][0], dtype=np.float64)
+                self._U[key] = interior_controlled(g, z)
+            U = self._U[key]
         if self._sim is None:
             self._sim = Simulator(self.model, nthread=1)
-        sim, K = self._sim, self.K
-        state = sim.states_at(qpos[None])
-        state[:, sim.qvel] = qvel
-        ck = self.rng.uniform(lo, hi, size=(K, len(lo)))
-        final = sim.macro(np.repeat(state, K, axis=0), ck, self.hold, self.brake)
-        land = g.locate(final[:, sim.qpos])
-        w = z[:n][land]
-        if self.executor == "resample":
-            tot = w.sum()
-            p = w / tot if tot > 0 else np.full(K, 1.0 / K)
-            choice = min(int(np.searchsorted(np.cumsum(p), self.rng.random(), side="right")), K - 1)
-        else:
-            good = np.asarray(self._counts[np.repeat(s, K), land]).ravel() >= self.min_count
-            rank = np.where(good, w, -np.inf) if good.any() else w
-            choice = int(np.argmax(rank))
-        return ck[choice]
+        sim = self._sim
+        state = sim.states_at(obs[None, :nq])
+        state[:, sim.qvel] = obs[nq : 2 * nq]
+        ctrl, _ = choose_controls(
+            g, z, state, self.executor, rng=self.rng, sim=sim, K=self.K, min_count=self.min_count, U=U,
+            counts=self._counts,
+        )  # fmt: skip
+        return ctrl[0]

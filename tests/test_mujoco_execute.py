@@ -2,8 +2,16 @@ import numpy as np
 import pytest
 from mujoco_models import TINY, tiny_settings
 
-from hlmdp.mujoco.discretise import build_graph
-from hlmdp.mujoco.execute import EXECUTORS, _sample_rows, execute, predicted_steps, random_starts
+from hlmdp.mujoco.discretise import Simulator, build_graph
+from hlmdp.mujoco.execute import (
+    EXECUTORS,
+    _sample_rows,
+    choose_controls,
+    execute,
+    interior_controlled,
+    predicted_steps,
+    random_starts,
+)
 from hlmdp.mujoco.scenes import BoxRegion
 
 GOAL = BoxRegion((0.036, 0.036), (0.06, 0.06), "top-right cell")
@@ -96,3 +104,68 @@ def test_bad_arguments_raise(setup):
         execute(g, z, GOAL, starts, "resample", K=0)
     with pytest.raises(ValueError, match="covers no free cell"):
         g.region_cells(BoxRegion((1.0, 1.0), (2.0, 2.0)))
+
+
+def test_choose_controls_decisions(setup):
+    g, _, z, starts = setup
+    cr = g.model.actuator_ctrlrange
+    counts = g.counts.tocsr()
+    with Simulator(g.model, nthread=1) as sim:
+        states = sim.states_at(starts)
+        s = g.locate(starts)
+        for ex in EXECUTORS:
+            ctrl, intended = choose_controls(g, z, states, ex, rng=np.random.default_rng(1), sim=sim, K=8)
+            again, _ = choose_controls(g, z, states, ex, rng=np.random.default_rng(1), sim=sim, K=8)
+            np.testing.assert_array_equal(ctrl, again)
+            assert ctrl.shape == (len(starts), 2) and intended.shape == (len(starts),)
+            assert np.all((ctrl >= cr[:, 0]) & (ctrl <= cr[:, 1]))
+            if ex in ("target", "replay"):
+                # the intended cell is a sampled successor, and the control one recorded for s -> intended
+                assert np.all(np.asarray(counts[s, intended]).ravel() > 0)
+                lo, hi = g.group(s, intended)
+                for j in range(len(s)):
+                    assert any(np.array_equal(ctrl[j], c) for c in g.samples["ctrl"][lo[j] : hi[j]])
+            else:
+                assert np.all(intended == -1)
+        # greedy: the chosen control lands in a cell at least as desirable as any other well-sampled
+        # successor among the same K looked-ahead samples (the K draws are the first rng draws)
+        K = 8
+        ctrl, _ = choose_controls(g, z, states, "greedy", rng=np.random.default_rng(2), sim=sim, K=K)
+        ck = np.random.default_rng(2).uniform(cr[:, 0], cr[:, 1], size=(len(s), K, 2))
+        land = g.locate(sim.macro(np.repeat(states, K, 0), ck.reshape(-1, 2), 10, 15)[:, sim.qpos])
+        land = land.reshape(len(s), K)
+        got = g.locate(sim.macro(states, ctrl, 10, 15)[:, sim.qpos])
+        for j in range(len(s)):
+            good = np.asarray(counts[np.repeat(s[j], K), land[j]]).ravel() >= 2
+            best = z[land[j][good]].max() if good.any() else z[land[j]].max()
+            assert z[got[j]] == best
+        # a precomputed U gives the same draws as z
+        U = interior_controlled(g, z)
+        a = choose_controls(g, z, states, "replay", rng=np.random.default_rng(3))
+        b = choose_controls(g, None, states, "replay", rng=np.random.default_rng(3), U=U)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        with pytest.raises(ValueError, match="needs a Simulator"):
+            choose_controls(g, z, states, "greedy", rng=np.random.default_rng(0))
+        with pytest.raises(ValueError, match="needs the task's desirability z"):
+            choose_controls(g, None, states, "target", rng=np.random.default_rng(0))
+        with pytest.raises(ValueError, match="states must have shape"):
+            choose_controls(g, z, starts[:, :1], "target", rng=np.random.default_rng(0))
+        with pytest.raises(ValueError, match="unknown executor"):
+            choose_controls(g, z, states, "teleport", rng=np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("executor", ["greedy", "resample", "target", "replay"])
+def test_policy_and_execute_make_the_same_choice(setup, executor):
+    from hlmdp.policies import MuJoCoLMDPPolicy
+
+    g, _, z, starts = setup
+    pol = MuJoCoLMDPPolicy(g, region=GOAL, macro=True, executor=executor, K=8, seed=7)
+    rng = np.random.default_rng(7)
+    with Simulator(g.model, nthread=1) as sim:
+        for x in starts[:4]:
+            state = sim.states_at(x[None])
+            state[:, sim.qvel] = (0.01, -0.02)  # a moving state: the policy reads qvel from the observation
+            want, _ = choose_controls(g, z, state, executor, rng=rng, sim=sim, K=8)
+            got = pol.act(np.concatenate([x, (0.01, -0.02)]))
+            np.testing.assert_array_equal(got, want[0].astype(np.float32))

@@ -39,7 +39,15 @@ from hlmdp.mujoco.discretise import CellGraph, Simulator
 from hlmdp.solvers import controlled, hitting_times
 from hlmdp.utils import as_generator, progress
 
-__all__ = ["EXECUTORS", "Episodes", "execute", "predicted_steps", "random_starts"]
+__all__ = [
+    "EXECUTORS",
+    "Episodes",
+    "choose_controls",
+    "execute",
+    "interior_controlled",
+    "predicted_steps",
+    "random_starts",
+]
 
 EXECUTORS = ("resample", "greedy", "target", "replay", "random")
 
@@ -100,8 +108,13 @@ def _sample_rows(U: sp.csr_matrix, rows: np.ndarray, rng: np.random.Generator) -
     return U.indices[pos]
 
 
-def _interior_u(graph: CellGraph, z: np.ndarray) -> sp.csr_matrix:
-    """``u(.|s)`` restricted to interior successors and renormalised (passive rows where it vanishes)."""
+def interior_controlled(graph: CellGraph, z: np.ndarray) -> sp.csr_matrix:
+    """``(n, n)`` CSR ``u(.|s)`` of ``z`` restricted to interior successors and renormalised.
+
+    Rows where ``u`` puts no mass on an interior cell (e.g. a goal cell whose only desirable successor is
+    its own shadow) fall back to the passive row ``P_II``. This is the chain the ``target`` and ``replay``
+    executors draw their intended next cells from.
+    """
     n = graph.n
     U = controlled(graph.lmdp.P, z)[:n, :n].tocsr()
     s = np.asarray(U.sum(axis=1)).ravel()
@@ -121,6 +134,119 @@ def _pick_in_groups(lo: np.ndarray, hi: np.ndarray, score) -> np.ndarray:
     idx = np.where(valid, idx, lo[:, None])
     sc = np.where(valid, score(idx), np.inf)
     return idx[np.arange(len(lo)), np.argmin(sc, axis=1)]
+
+
+def _check_int(name: str, v: Any, least: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
+        raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
+
+
+def choose_controls(
+    graph: CellGraph,
+    z: np.ndarray | None,
+    states: np.ndarray,
+    executor: str = "greedy",
+    *,
+    rng: np.random.Generator,
+    sim: Simulator | None = None,
+    K: int = 16,
+    min_count: int = 2,
+    U: sp.csr_matrix | None = None,
+    counts: sp.csr_matrix | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One batched control decision of an executor from ``A`` true simulator states.
+
+    This is the decision rule shared by :func:`execute` (many episodes in the simulator) and
+    :class:`hlmdp.policies.MuJoCoLMDPPolicy` (one episode, acting from an observation); see the module
+    docstring for the executors. The current cell of each state is read off its ``qpos``.
+
+    Args:
+        graph: the :class:`~hlmdp.mujoco.discretise.CellGraph`.
+        z: ``(n_states,)`` (or ``(n,)`` interior) desirability of the task; unused by ``"random"``, and by
+            ``"target"`` / ``"replay"`` when ``U`` is given.
+        states: ``(A, nstate)`` MuJoCo ``mjSTATE_FULLPHYSICS`` states ``[time, qpos, qvel, ...]``.
+        executor: one of :data:`EXECUTORS`.
+        rng: the random stream (sampled controls, cell draws, proportional choice). Advanced in the same
+            order as :func:`execute` always did, so a seeded run gives the same numbers.
+        sim: the :class:`~hlmdp.mujoco.discretise.Simulator` that looks ``K`` controls one macro-step ahead
+            (needed by ``"resample"`` / ``"greedy"`` only).
+        K: sampled controls per state (``resample`` / ``greedy``).
+        min_count: graph count for a successor to be "well sampled" (``greedy``).
+        U: ``(n, n)`` :func:`interior_controlled` of ``z``, to reuse across calls (``target`` / ``replay``).
+        counts: ``(n, n)`` CSR graph counts (default ``graph.counts``), to reuse across calls (``greedy``).
+
+    Returns:
+        ``ctrl`` ``(A, nu)`` controls to hold for the macro-step, and ``intended`` ``(A,)`` the intended
+        next cell (-1 for executors without one).
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+    model = graph.model
+    states = np.asarray(states, dtype=np.float64)
+    nq = graph.grid.d
+    if states.ndim != 2 or states.shape[1] < 1 + nq:
+        raise ValueError(
+            f"states must have shape (A, nstate) with [time, qpos(nq={nq}), ...], got {states.shape}"
+        )
+    _check_int("K", K, 1)
+    _check_int("min_count", min_count, 1)
+    n = graph.n
+    needs_z = executor in ("resample", "greedy") or (executor in ("target", "replay") and U is None)
+    if needs_z:
+        if z is None:
+            raise ValueError(f"executor {executor!r} needs the task's desirability z")
+        z = np.asarray(z, dtype=np.float64)
+        if z.shape not in ((graph.lmdp.n_states,), (n,)):
+            raise ValueError(
+                f"z must have shape (n_states={graph.lmdp.n_states},) or (n={n},), got {z.shape}"
+            )
+    A = len(states)
+    cr = model.actuator_ctrlrange
+    x = states[:, 1 : 1 + nq]  # the mjSTATE_FULLPHYSICS layout: [time, qpos, qvel, ...]
+    intended = -np.ones(A, dtype=np.int64)
+    if executor == "random":
+        return rng.uniform(cr[:, 0], cr[:, 1], size=(A, model.nu)), intended
+    s = graph.locate(x)
+    if executor in ("resample", "greedy"):
+        if sim is None:
+            raise ValueError(f"executor {executor!r} needs a Simulator (sim=) to look ahead")
+        zi = z[:n]
+        ck = rng.uniform(cr[:, 0], cr[:, 1], size=(A, K, model.nu))
+        # Deterministic physics: the chosen look-ahead rollout is exactly the macro-step then executed.
+        fk = sim.macro(
+            np.repeat(states, K, axis=0), ck.reshape(A * K, -1), graph.settings.hold, graph.settings.brake
+        )
+        land = graph.locate(fk[:, sim.qpos]).reshape(A, K)
+        w = zi[land]
+        if executor == "resample":
+            tot = w.sum(axis=1, keepdims=True)
+            p = np.where(tot > 0, w / np.where(tot > 0, tot, 1), 1.0 / K)
+            choice = (rng.random((A, 1)) > np.cumsum(p, axis=1)).sum(axis=1).clip(0, K - 1)
+        else:
+            counts = graph.counts.tocsr() if counts is None else counts
+            c = np.asarray(counts[np.repeat(s, K), land.ravel()]).reshape(A, K)
+            good = c >= min_count
+            rank = np.where(good | ~good.any(axis=1, keepdims=True), w, -np.inf)
+            choice = np.argmax(rank, axis=1)
+        return ck[np.arange(A), choice], intended
+    U = interior_controlled(graph, z) if U is None else U
+    S = graph.samples
+    c_next = _sample_rows(U, s, rng)
+    lo, hi = graph.group(s, c_next)
+    if executor == "target":
+        goal = graph.centres[c_next]
+        disp = graph.grid.delta(S["end"], S["start"])
+
+        def score(idx):
+            land = x[:, None, :] + disp[idx]
+            return np.linalg.norm(graph.grid.delta(land, goal[:, None, :]) / graph.grid.width, axis=2)
+
+    else:
+
+        def score(idx):
+            return np.linalg.norm(graph.grid.delta(S["start"][idx], x[:, None, :]) / graph.grid.width, axis=2)
+
+    return np.array(S["ctrl"][_pick_in_groups(lo, hi, score)], dtype=np.float64), c_next
 
 
 def random_starts(
@@ -186,8 +312,7 @@ def execute(
         ("min_count", min_count, 1),
         ("record", record, 0),
     ):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
-            raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
+        _check_int(name, v, least)
     if executor != "random":
         if z is None:
             raise ValueError(f"executor {executor!r} needs the task's desirability z")
@@ -198,12 +323,8 @@ def execute(
     st = graph.settings
     hold, brake = st.hold, st.brake
     dt_macro = (hold + brake) * model.opt.timestep
-    cr = model.actuator_ctrlrange
-    n = graph.n
-    zi = None if z is None else z[:n]
-    U = _interior_u(graph, z) if executor in ("target", "replay") else None
+    U = interior_controlled(graph, z) if executor in ("target", "replay") else None
     counts = graph.counts.tocsr()
-    S = graph.samples
 
     E = len(starts)
     success = region.contains(model, starts).astype(bool)
@@ -219,49 +340,11 @@ def execute(
             act = np.flatnonzero(~done)
             if act.size == 0:
                 break
-            A = act.size
-            x = state[act, sim.qpos]
-            s = graph.locate(x)
-            intended = -np.ones(A, dtype=np.int64)
-            if executor == "random":
-                ctrl = rng.uniform(cr[:, 0], cr[:, 1], size=(A, model.nu))
-            elif executor in ("resample", "greedy"):
-                ck = rng.uniform(cr[:, 0], cr[:, 1], size=(A, K, model.nu))
-                fk = sim.macro(np.repeat(state[act], K, axis=0), ck.reshape(A * K, -1), hold, brake)
-                land = graph.locate(fk[:, sim.qpos]).reshape(A, K)
-                w = zi[land]
-                if executor == "resample":
-                    tot = w.sum(axis=1, keepdims=True)
-                    p = np.where(tot > 0, w / np.where(tot > 0, tot, 1), 1.0 / K)
-                    choice = (rng.random((A, 1)) > np.cumsum(p, axis=1)).sum(axis=1).clip(0, K - 1)
-                else:
-                    c = np.asarray(counts[np.repeat(s, K), land.ravel()]).reshape(A, K)
-                    good = c >= min_count
-                    rank = np.where(good | ~good.any(axis=1, keepdims=True), w, -np.inf)
-                    choice = np.argmax(rank, axis=1)
-                ctrl = ck[np.arange(A), choice]
-            else:
-                c_next = _sample_rows(U, s, rng)
-                intended = c_next
-                lo, hi = graph.group(s, c_next)
-                if executor == "target":
-                    goal = graph.centres[c_next]
-                    disp = graph.grid.delta(S["end"], S["start"])
-
-                    def score(idx, x=x, goal=goal, disp=disp):
-                        land = x[:, None, :] + disp[idx]
-                        return np.linalg.norm(
-                            graph.grid.delta(land, goal[:, None, :]) / graph.grid.width, axis=2
-                        )
-
-                else:
-
-                    def score(idx, x=x):
-                        return np.linalg.norm(
-                            graph.grid.delta(S["start"][idx], x[:, None, :]) / graph.grid.width, axis=2
-                        )
-
-                ctrl = S["ctrl"][_pick_in_groups(lo, hi, score)]
+            s = graph.locate(state[act, sim.qpos])
+            ctrl, intended = choose_controls(
+                graph, z, state[act], executor, sim=sim, rng=rng, K=K, min_count=min_count, U=U,
+                counts=counts,
+            )  # fmt: skip
             # The executed macro-step (for resample/greedy this repeats the chosen, deterministic rollout).
             want = act < rec
             if want.any():
@@ -312,7 +395,7 @@ def predicted_steps(
     n = graph.n
     goal = np.zeros(n, dtype=bool)
     goal[np.asarray(goal_cells)] = True
-    D = _interior_u(graph, z) if z is not None else (graph.counts / graph.settings.samples).tocsr()
+    D = interior_controlled(graph, z) if z is not None else (graph.counts / graph.settings.samples).tocsr()
     order = np.concatenate([np.flatnonzero(~goal), np.flatnonzero(goal)])
     Dp = D[order][:, order]
     t_ng = hitting_times(Dp, int((~goal).sum()))
