@@ -8,6 +8,14 @@ resets the env with seed ``s * 100_003 + e``), so the same seeds give the same n
 
 Reported per metric (``success``, ``return``, ``steps``): the mean over all episodes, the per-seed means,
 and their standard deviation across seeds (the spread over seeds).
+
+``hlmdp evaluate ENV_ID --policy qlearning`` on a MuJoCo id trains and evaluates tabular Q-learning on
+:class:`hlmdp.envs.mujoco_env.CellActionEnv` around the env: observations are the cells of the scene's
+LMDP graph (of the true ``qpos``), actions the ``3**nu`` controls ``{lo, 0, hi}**nu`` held for a macro-step;
+rewards, termination and success are the env's own. This needs the macro-step id
+(``hlmdp/<Name>Macro-v0``) and, for reachers, a fixed target (``--options '{"goal": "target"}'``);
+physics-step ids, reachers with random targets and dm_control's suite ids are refused with an error saying
+so (:meth:`CellActionEnv.for_env <hlmdp.envs.mujoco_env.CellActionEnv.for_env>`).
 """
 
 from __future__ import annotations
@@ -144,6 +152,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--train-episodes", type=int, default=1000, help="Q-learning training episodes per seed")
     p.add_argument("--json", default=None, help="write the result as JSON here")
+    p.add_argument(
+        "--options",
+        default=None,
+        help='the task as JSON reset options, e.g. \'{"goal": "corner_bl"}\' (default the env\'s own)',
+    )
     p.add_argument("--quiet", action="store_true", default=None)
 
 
@@ -158,14 +171,56 @@ def _policy_factory(name: str, env_id: str, train_episodes: int) -> Callable[[An
     return lambda env, seed: policies.LMDPPolicy.for_env(env, seed=seed)
 
 
-def main(args: argparse.Namespace) -> int:
+def _options(text: str | None) -> dict | None:
+    import json
+
+    if text is None:
+        return None
     try:
+        opts = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--options must be a JSON object: {err}") from None
+    if not isinstance(opts, dict):
+        raise ValueError(f"--options must be a JSON object, got {text!r}")
+    return opts
+
+
+def _env_for(policy: str, env_id: str, options: dict | None, quiet: bool | None) -> tuple[Any, bool]:
+    """The env to evaluate in (and whether it is ours to close): MuJoCo ids under Q-learning get cells."""
+    from hlmdp.envs import DMC_ENV_IDS, MUJOCO_ENV_IDS
+
+    if policy == "qlearning" and (env_id in MUJOCO_ENV_IDS or env_id in DMC_ENV_IDS):
+        import gymnasium as gym
+
+        from hlmdp.envs.mujoco_env import CellActionEnv
+
+        env = gym.make(env_id)
+        try:
+            return CellActionEnv.for_env(env, options=options, quiet=quiet), True
+        except BaseException:
+            env.close()
+            raise
+    return env_id, False
+
+
+def main(args: argparse.Namespace) -> int:
+    env = None
+    owned = False
+    try:
+        options = _options(getattr(args, "options", None))
+        env, owned = _env_for(args.policy, args.env_id, options, args.quiet)
         factory = _policy_factory(args.policy, args.env_id, args.train_episodes)
-        result = evaluate(args.env_id, factory, episodes=args.episodes, seeds=args.seeds, quiet=args.quiet)
+        result = evaluate(
+            env, factory, episodes=args.episodes, seeds=args.seeds, options=options, quiet=args.quiet
+        )
     except (ValueError, TypeError) as err:
         print(f"hlmdp evaluate: {err}", file=sys.stderr)
         return 2
+    finally:
+        if owned:
+            env.close()
     print(format_table(f"{args.policy} on {args.env_id}", result))
     if args.json:
-        write_json(args.json, {"env_id": args.env_id, "policy": args.policy, **result})
+        extra = {"options": options, "tabular": "CellActionEnv" if owned else None}
+        write_json(args.json, {"env_id": args.env_id, "policy": args.policy, **extra, **result})
     return 0

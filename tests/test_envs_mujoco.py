@@ -224,3 +224,60 @@ def test_reacher_policy_solves_each_observed_target_zero_shot():
     res = evaluate("hlmdp/Reacher2Macro-v0", pol, episodes=6, seeds=[0])
     assert res["success"]["mean"] >= 5 / 6  # measured 1.0 over 60 episodes (random 0.29)
     assert len(pol._z) == 6  # one solved task per episode's random target
+
+
+def _evaluate_cli(tmp_path, *argv):
+    import argparse
+    import json
+
+    from hlmdp import evaluate as ev
+
+    p = argparse.ArgumentParser()
+    ev.add_arguments(p)
+    out = tmp_path / f"r{len(list(tmp_path.iterdir()))}.json"
+    rc = ev.main(p.parse_args([*argv, "--quiet", "--json", str(out)]))
+    return rc, (json.loads(out.read_text()) if rc == 0 else None)
+
+
+def test_evaluate_cli_qlearning_on_a_mujoco_id_runs_tabular_q_over_cells(tmp_path):
+    argv = ["hlmdp/PointMassOpenMacro-v0", "--policy", "qlearning", "--episodes", "4", "--seeds", "2"]
+    rc, res = _evaluate_cli(tmp_path, *argv, "--train-episodes", "20")
+    assert rc == 0 and res["tabular"] == "CellActionEnv"
+    steps, ok = np.array(res["steps"]["per_episode"]), np.array(res["success"]["per_episode"], bool)
+    assert steps.shape == (2, 4)
+    # a failure runs to the macro-step env's 50-step limit; a success ends earlier; return = -0.5 s a step
+    assert np.all(steps[~ok] == 50) and np.all(steps[ok] < 50)
+    np.testing.assert_allclose(res["return"]["per_episode"], -0.5 * steps)
+    _, again = _evaluate_cli(tmp_path, *argv, "--train-episodes", "20")
+    assert again["steps"]["per_episode"] == res["steps"]["per_episode"]  # seeded
+    # a reacher with a fixed target is a table over cells too
+    rc, res = _evaluate_cli(
+        tmp_path, "hlmdp/Reacher2Macro-v0", "--policy", "qlearning", "--options", '{"goal": "target"}',
+        "--episodes", "2", "--seeds", "1", "--train-episodes", "5",
+    )  # fmt: skip
+    assert rc == 0 and res["options"] == {"goal": "target"}
+
+
+@pytest.mark.parametrize(
+    "env_id, options, match",
+    [
+        ("hlmdp/PointMassOpen-v0", None, r"needs the macro-step env \(hlmdp/PointMassOpenMacro-v0\)"),
+        ("hlmdp/Reacher3Macro-v0", None, "cannot serve reacher3's random targets"),
+        ("hlmdp/DMC-point_mass-easy-v0", None, "not DMControlEnv"),
+    ],
+)
+def test_tabular_q_is_refused_where_cells_cannot_hold_the_policy(tmp_path, capsys, env_id, options, match):
+    env = gym.make(env_id)
+    with pytest.raises(ValueError, match=match):
+        CellActionEnv.for_env(env, options=options)
+    env.close()
+    rc, _ = _evaluate_cli(tmp_path, env_id, "--policy", "qlearning", "--episodes", "1", "--seeds", "1")
+    assert rc == 2
+    assert "hlmdp evaluate: tabular Q over graph cells" in capsys.readouterr().err
+
+
+def test_evaluate_cli_bad_options(tmp_path, capsys):
+    rc, _ = _evaluate_cli(tmp_path, "hlmdp/PointMassOpenMacro-v0", "--options", "[1]")
+    assert rc == 2 and "--options must be a JSON object" in capsys.readouterr().err
+    rc, _ = _evaluate_cli(tmp_path, "hlmdp/PointMassOpenMacro-v0", "--options", '{"goal": "kitchen"}')
+    assert rc == 2 and "unknown goal 'kitchen'" in capsys.readouterr().err

@@ -427,7 +427,73 @@ class CellActionEnv(gym.Wrapper):
         env: a :class:`MuJoCoEnv` (or a wrapper of one).
         graph: the scene's :class:`~hlmdp.mujoco.discretise.CellGraph`.
         controls: ``(A, nu)`` controls; default as above.
+
+    :meth:`for_env` builds it from an id with the checks that make tabular Q meaningful (what
+    ``hlmdp evaluate ID --policy qlearning`` uses on the MuJoCo ids).
     """
+
+    @classmethod
+    def for_env(
+        cls,
+        env: Any,
+        *,
+        options: dict | None = None,
+        graph: Any = None,
+        controls: np.ndarray | None = None,
+        quiet: bool | None = None,
+    ) -> CellActionEnv:
+        """The tabular view of a macro-step MuJoCo env with a fixed task (an id or an env instance).
+
+        Refused (``ValueError``, saying what to use instead) where a table over cells cannot represent a
+        policy for the task:
+
+        * physics-step ids (``hlmdp/<Name>-v0``): one physics step rarely leaves a cell and the velocity,
+          which the cell does not show, decides the next one; use ``hlmdp/<Name>Macro-v0``, whose steps are
+          the graph's (near-rest) macro-steps;
+        * reachers with random targets (their default): the target changes every episode and the cell
+          observation does not show it; give a fixed target (``options={"goal": "target"}`` or
+          ``{"target": (x, y)}``);
+        * envs that are not :class:`MuJoCoEnv` (e.g. dm_control's suite tasks: no cell graph here).
+
+        Args:
+            env: an id (``"hlmdp/PointMassFourRoomsMacro-v0"``) or env; an id is made here (the caller then
+                owns the returned wrapper and closes it).
+            options: the task, applied with ``reset(seed=0, options=options)`` (it stays in force).
+            graph: the scene's cell graph; default :func:`hlmdp.mujoco.discretise.discretise` of the scene
+                (cached on disk).
+            controls: the action set (see the class).
+            quiet: silence the graph-building progress bar.
+        """
+        from hlmdp.envs import MUJOCO_ENV_IDS
+
+        e = gym.make(env) if isinstance(env, str) else env
+        u = e.unwrapped
+        if not isinstance(u, MuJoCoEnv):
+            raise ValueError(
+                f"tabular Q over graph cells needs an hlmdp MuJoCo env (hlmdp/<Scene>Macro-v0), not "
+                f"{type(u).__name__}: there is no cell graph for it"
+            )
+        if not u.macro:
+            macro_id = next(
+                (i for i, kw in MUJOCO_ENV_IDS.items() if kw == {"scene": u.scene_name, "macro": True}), None
+            )
+            raise ValueError(
+                f"tabular Q over graph cells needs the macro-step env ({macro_id}): on physics steps a cell "
+                "rarely changes and the unobserved velocity decides the next cell"
+            )
+        if options:
+            u.reset(seed=0, options=options)
+        if u.kind == "reacher" and u.random_target:
+            raise ValueError(
+                f"tabular Q over graph cells cannot serve {u.scene_name}'s random targets (a new target each "
+                "episode, which the cell observation does not show); give a fixed target, e.g. "
+                "options {'goal': 'target'} or {'target': (x, y)}"
+            )
+        if graph is None:
+            from hlmdp.mujoco.discretise import discretise
+
+            graph = discretise(u.scene_name, quiet=quiet)
+        return cls(e, graph, controls)
 
     def __init__(self, env: gym.Env, graph: Any, controls: np.ndarray | None = None) -> None:
         super().__init__(env)
