@@ -281,3 +281,21 @@ def test_evaluate_cli_bad_options(tmp_path, capsys):
     assert rc == 2 and "--options must be a JSON object" in capsys.readouterr().err
     rc, _ = _evaluate_cli(tmp_path, "hlmdp/PointMassOpenMacro-v0", "--options", '{"goal": "kitchen"}')
     assert rc == 2 and "unknown goal 'kitchen'" in capsys.readouterr().err
+
+
+def test_render_flags_off_by_default_match_render_frames():
+    from hlmdp.mujoco.render import render_frames
+
+    opts = {"start": (-0.2, 0.1)}
+    imgs = {}
+    for sh in (False, True):
+        env = MuJoCoEnv("point_mass_four_rooms", render_mode="rgb_array", width=96, height=72, shadows=sh,
+                        reflections=sh)  # fmt: skip
+        env.reset(seed=0, options=opts)
+        imgs[sh] = env.render()
+        env.render()  # a second frame from the same renderer
+        env.close()
+    frame = render_frames(MuJoCoEnv("point_mass_four_rooms").model, np.array([opts["start"]]), width=96,
+                          height=72)[0]  # fmt: skip
+    np.testing.assert_array_equal(imgs[False], frame)
+    assert np.abs(imgs[True].astype(int) - imgs[False]).sum() > 0  # the flags do change the picture

@@ -125,6 +125,8 @@ class MuJoCoEnv(gym.Env):
         max_steps: step limit (truncation); default the scene's time limit in env steps.
         render_mode: ``None`` or ``"rgb_array"`` (``mujoco.Renderer`` from the scene's ``fixed`` camera).
         width, height: frame size.
+        shadows, reflections: the costly render flags, off by default as in :func:`hlmdp.mujoco.render.
+            render_frames` (under OSMesa at 320x240: ~125 frames/s off, ~45 on).
 
     Attributes:
         model, data: the env's own ``mujoco.MjModel`` / ``MjData``.
@@ -148,6 +150,8 @@ class MuJoCoEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
+        shadows: bool = False,
+        reflections: bool = False,
     ) -> None:
         import mujoco
 
@@ -162,6 +166,7 @@ class MuJoCoEnv(gym.Env):
         self.kind = MUJOCO_SCENES[scene].kind
         self.macro = bool(macro)
         self.render_mode, self.width, self.height = render_mode, int(width), int(height)
+        self.shadows, self.reflections = bool(shadows), bool(reflections)
         self.model = copy.deepcopy(_compiled(scene))  # own copy: the reacher target geom is moved per task
         self.data = mujoco.MjData(self.model)
         self._mj = mujoco
@@ -402,8 +407,12 @@ class MuJoCoEnv(gym.Env):
         if self.render_mode != "rgb_array":
             gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
+        mj = self._mj
         if self._renderer is None:
-            self._renderer = self._mj.Renderer(self.model, self.height, self.width)
+            self._renderer = mj.Renderer(self.model, self.height, self.width)
+            # the scene (and its flags) persists across update_scene calls: set the flags once
+            self._renderer.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = self.shadows
+            self._renderer.scene.flags[mj.mjtRndFlag.mjRND_REFLECTION] = self.reflections
         self._renderer.update_scene(self.data, camera="fixed")
         return self._renderer.render()
 

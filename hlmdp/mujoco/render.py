@@ -124,18 +124,27 @@ def render_frames(
     d = mujoco.MjData(model)
     picks = qpos[::every]
     out = np.empty((len(picks), height, width, 3), dtype=np.uint8)
+    if isinstance(camera, str):
+        cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam < 0:
+            raise ValueError(f"model has no camera {camera!r}")
+    else:
+        cam = int(camera)
     try:
         renderer = mujoco.Renderer(model, height, width)
     except ValueError as err:
         raise ValueError(f"cannot render {width}x{height}: {err}") from None
     with renderer as r:
+        # Per frame only what changes: the scene and its flags persist across update_scene calls, and the
+        # pixels go straight into `out` (no per-frame array). mj_forward (not just kinematics) keeps tendons
+        # and tracking cameras right; on these models it costs ~3 us of the ~8 ms frame.
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
         for k, q in enumerate(picks):
             d.qpos[:] = q
             mujoco.mj_forward(model, d)
-            r.update_scene(d, camera=camera)
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
-            out[k] = r.render()
+            r.update_scene(d, camera=cam)
+            r.render(out=out[k])
     return out
 
 
