@@ -38,6 +38,9 @@ def test_frames_follow_the_mass(graph):
     assert np.abs(fr[0].astype(int) - fr[1]).sum() > 0  # the mass moved in the picture
     with pytest.raises(ValueError, match=r"qpos must have shape \(T, nq=2\)"):
         render_frames(m, np.zeros((2, 3)), camera="top")
+    with pytest.raises(ValueError, match="model has no camera 'fixed'"):
+        render_frames(m, q)
+    np.testing.assert_array_equal(render_frames(m, q[1:], camera=0, width=160, height=120)[0], fr[1])
 
 
 @needs_gl

@@ -18,7 +18,11 @@ Executors (``executor=``):
   stored control from ``s -> c'`` whose recorded displacement, added to the true position, ends nearest the
   centre of ``c'``. Intended cell ``c'``.
 * ``"replay"``: draw ``c'`` from ``u(.|s)`` likewise, then replay the stored ``s -> c'`` control whose
-  recorded start is nearest the true position. Intended cell ``c'``.
+  recorded start is nearest the true position. Intended cell ``c'``. Unlike ``target`` it cannot correct
+  for the offset between the true position and the recorded start (the landing moves with it), so its
+  fidelity is bounded by how densely the pair ``s -> c'`` was sampled: on ``point_mass_four_rooms`` 0.66 /
+  0.72 / 0.77 at 64 / 128 / 256 samples per cell (nearest recorded start a median 0.17 cell away at 128).
+  Every recorded start is at rest, so adding velocity to the distance would not change the choice.
 * ``"random"``: a uniformly random control each macro-step (the passive dynamics; the baseline).
 
 Metrics (:meth:`Episodes.metrics`): success rate; macro-steps and simulated seconds to the goal (means over
