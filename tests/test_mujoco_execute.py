@@ -150,7 +150,12 @@ def test_choose_controls_decisions(setup):
         with pytest.raises(ValueError, match="needs the task's desirability z"):
             choose_controls(g, None, states, "target", rng=np.random.default_rng(0))
         with pytest.raises(ValueError, match="states must have shape"):
-            choose_controls(g, z, starts[:, :1], "target", rng=np.random.default_rng(0))
+            choose_controls(g, z, starts, "target", rng=np.random.default_rng(0))
+        with pytest.raises(ValueError, match=r"z must have shape \(44,\), got \(22,\)"):
+            choose_controls(g, z[: g.n], states, "target", rng=np.random.default_rng(0))
+        a = choose_controls(g, z[: g.n], states, "greedy", rng=np.random.default_rng(0), sim=sim)
+        b = choose_controls(g, z, states, "greedy", rng=np.random.default_rng(0), sim=sim)
+        np.testing.assert_array_equal(a[0], b[0])
         with pytest.raises(ValueError, match="unknown executor"):
             choose_controls(g, z, states, "teleport", rng=np.random.default_rng(0))
 

@@ -166,8 +166,8 @@ def choose_controls(
 
     Args:
         graph: the :class:`~hlmdp.mujoco.discretise.CellGraph`.
-        z: ``(n_states,)`` (or ``(n,)`` interior) desirability of the task; unused by ``"random"``, and by
-            ``"target"`` / ``"replay"`` when ``U`` is given.
+        z: ``(n_states,)`` desirability of the task (``resample`` / ``greedy`` also take its interior part
+            ``(n,)``); unused by ``"random"``, and by ``"target"`` / ``"replay"`` when ``U`` is given.
         states: ``(A, nstate)`` MuJoCo ``mjSTATE_FULLPHYSICS`` states ``[time, qpos, qvel, ...]``.
         executor: one of :data:`EXECUTORS`.
         rng: the random stream (sampled controls, cell draws, proportional choice). Advanced in the same
@@ -185,12 +185,15 @@ def choose_controls(
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+    import mujoco
+
     model = graph.model
     states = np.asarray(states, dtype=np.float64)
     nq = graph.grid.d
-    if states.ndim != 2 or states.shape[1] < 1 + nq:
+    nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    if states.ndim != 2 or states.shape[1] != nstate:
         raise ValueError(
-            f"states must have shape (A, nstate) with [time, qpos(nq={nq}), ...], got {states.shape}"
+            f"states must have shape (A, nstate={nstate}) ([time, qpos(nq={nq}), qvel, ...]), got {states.shape}"
         )
     _check_int("K", K, 1)
     _check_int("min_count", min_count, 1)
@@ -200,10 +203,9 @@ def choose_controls(
         if z is None:
             raise ValueError(f"executor {executor!r} needs the task's desirability z")
         z = np.asarray(z, dtype=np.float64)
-        if z.shape not in ((graph.lmdp.n_states,), (n,)):
-            raise ValueError(
-                f"z must have shape (n_states={graph.lmdp.n_states},) or (n={n},), got {z.shape}"
-            )
+        shapes = [(graph.lmdp.n_states,)] + ([(n,)] if executor in ("resample", "greedy") else [])
+        if z.shape not in shapes:
+            raise ValueError(f"z must have shape {' or '.join(map(str, shapes))}, got {z.shape}")
     A = len(states)
     cr = model.actuator_ctrlrange
     x = states[:, 1 : 1 + nq]  # the mjSTATE_FULLPHYSICS layout: [time, qpos, qvel, ...]
