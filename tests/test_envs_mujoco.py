@@ -185,7 +185,7 @@ def test_policy_validation():
         LMDPPolicy.for_env("hlmdp/DMC-reacher-easy-v0", options={"target": (0.1, 0.1)})
 
 
-@pytest.mark.parametrize("executor", ["resample", "target"])
+@pytest.mark.parametrize("executor", ["resample", "target", "replay"])
 def test_other_executors_reach_the_goal(executor):
     res = evaluate(
         "hlmdp/PointMassOpenMacro-v0",
