@@ -64,6 +64,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="NMF rank of subtasks distilled from the full task basis (default the scene's; 0: none)",
     )
     p.add_argument("--nthread", type=int, default=None, help="rollout threads (default min(2, cpus))")
+    p.add_argument(
+        "--backend",
+        default="serial",
+        choices=("serial", "process", "ray", "dask"),
+        help="where the graph's sampling chunks run (the graph is the same on every backend)",
+    )
+    p.add_argument("--workers", type=int, default=None, help="worker count for process/ray/dask sampling")
+    p.add_argument("--address", default=None, help="ray/dask cluster address (default: start a local one)")
     p.add_argument("--no-video", action="store_true", help="skip MP4/GIF rendering")
     p.add_argument(
         "--no-cache", action="store_true", help="rebuild the graph, ignore and do not write the cache"
@@ -84,6 +92,9 @@ def main(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         composed_executor=args.composed_executor,
         nthread=args.nthread,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
         cells=None if args.cells is None else tuple(int(c) for c in args.cells.split(",")),
         samples=args.samples,
         solver=args.solver,
@@ -141,6 +152,9 @@ def run_demo(
     max_steps: int = 100,
     composed_executor: str = "target",
     nthread: int | None = None,
+    backend: str = "serial",
+    workers: int | None = None,
+    address: str | None = None,
     cells: tuple[int, ...] | None = None,
     samples: int | None = None,
     solver: str = "auto",
@@ -179,7 +193,16 @@ def run_demo(
         overrides["cells"] = cells
     if samples is not None:
         overrides["samples"] = samples
-    graph = discretise(scene_name, cache=cache, nthread=nthread, quiet=quiet, **overrides)
+    graph = discretise(
+        scene_name,
+        cache=cache,
+        nthread=nthread,
+        quiet=quiet,
+        backend=backend,
+        workers=workers,
+        address=address,
+        **overrides,
+    )
     lm = graph.lmdp
     r1, r2 = sc.tasks[task], sc.tasks[compose]
     cells1, cells2 = graph.region_cells(r1), graph.region_cells(r2)
@@ -267,6 +290,9 @@ def run_demo(
             "hold": graph.settings.hold,
             "brake": graph.settings.brake,
             "key": graph.key[:16],
+            "chunks": graph.report.get("chunks"),
+            "backend": graph.report.get("backend"),
+            "workers": graph.report.get("workers"),
         },
         "tasks": {
             "goal": task,

@@ -7,8 +7,11 @@ cells are Markov enough: the residual drift (how far the state still moves after
 continuing with zero control) is checked numerically on every build and reported in cell units.
 
 Passive dynamics: ``samples`` macro-steps per cell, each started at rest from a uniformly random point of the
-cell (kept ``margin`` away from blocked or outer faces), all batched through ``mujoco.rollout`` on a
-persistent thread pool. ``P_II[c, c'] = count(c -> c') / samples`` (row-stochastic by construction); shadow
+cell (kept ``margin`` away from blocked or outer faces), batched through ``mujoco.rollout``. The cells are
+split into chunks of ``Settings.chunk`` cells, each a pure work function of plain data (:func:`sample_chunk`:
+the XML string, the settings, the cell range and the chunk's own ``SeedSequence``) mapped with
+:func:`hlmdp.parallel.map` on any backend (serial, process, ray, dask), so the graph is the same, bit for bit,
+whatever the backend and worker count. ``P_II[c, c'] = count(c -> c') / samples`` (row-stochastic by construction); shadow
 boundaries are added as SPEC section 2 (:func:`hlmdp.domains._build.with_shadow_boundaries`), so the graph is
 an :class:`hlmdp.LMDP` with interior state ``i`` = the ``i``-th free cell in row-major grid order.
 
@@ -16,13 +19,14 @@ A landing whose cell is blocked (soft contacts let the mass sink into a wall ban
 free cell and counted; landings beyond a limited joint's grid bounds are clipped to the edge cell and counted.
 
 Graphs and every sampled (start, control, landing) are cached as ``.npz`` under ``$HLMDP_CACHE`` (default
-``~/.cache/hlmdp``), keyed by a hash of the compiled model XML, the MuJoCo version and all settings; writes
+``~/.cache/hlmdp``), keyed by a hash of the compiled model XML, the MuJoCo version, the RNG scheme and all settings; writes
 are atomic and a stale or corrupt file is rebuilt, never trusted.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -38,21 +42,29 @@ import scipy.sparse as sp
 
 from hlmdp.domains._build import with_shadow_boundaries
 from hlmdp.lmdp import LMDP
-from hlmdp.utils import atomic_path, progress
+from hlmdp.utils import atomic_path, mujoco_threads
 
 __all__ = [
     "FORMAT_VERSION",
+    "RNG_SCHEME",
     "CellGraph",
     "DriftWarning",
     "Grid",
+    "SampleChunk",
     "Settings",
     "Simulator",
     "build_graph",
     "cache_dir",
     "discretise",
+    "sample_chunk",
 ]
 
 FORMAT_VERSION = 1
+# Version of the sampling RNG scheme (part of the cache key): 1 drew everything from one
+# default_rng(seed) stream; 2 draws chunk k's starts, controls and drift subsample from
+# SeedSequence(seed, spawn_key=(k,)), so graphs are identical on every backend and worker count.
+RNG_SCHEME = 2
+DRIFT_SAMPLES = 512  # landings (at least, over all chunks) continued to measure the residual drift
 DRIFT_TOL = 0.1  # residual drift after the brake, in cells (issue 5)
 DRIFT_STEPS = 100  # zero-control steps run after the brake to measure the residual drift
 CHUNK = 8192  # rollouts per mujoco.rollout call (bounds the (chunk, nstep, nstate) output array)
@@ -79,7 +91,10 @@ class Settings:
             slide scenes only, walls axis-aligned).
         alpha: shadow-boundary weight (appendix A.1).
         cost: interior state cost, ``q_I = exp(-cost)``.
-        seed: seed of the sampled starts and controls.
+        seed: seed of the sampled starts and controls (see :data:`RNG_SCHEME`).
+        chunk: free cells per sampling chunk (the unit of parallel work; chunk ``k`` draws its starts
+            and controls from ``SeedSequence(seed, spawn_key=(k,))``, so the graph depends on the
+            chunk size but never on the backend or worker count).
     """
 
     cells: tuple[int, ...]
@@ -94,6 +109,7 @@ class Settings:
     alpha: float = 0.1
     cost: float = 0.1
     seed: int = 0
+    chunk: int = 64
 
     def __post_init__(self) -> None:
         def fix(name, value):
@@ -117,7 +133,7 @@ class Settings:
         if bad:
             k = bad[0]
             raise ValueError(f"dimension {k}: need finite lo < hi, got lo={lo[k]}, hi={hi[k]}")
-        for name, least in (("hold", 1), ("brake", 0), ("samples", 1)):
+        for name, least in (("hold", 1), ("brake", 0), ("samples", 1), ("chunk", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
                 raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
@@ -199,7 +215,8 @@ class Simulator:
 
     Args:
         model: a ``mujoco.MjModel`` with hinge/slide joints only (``nq == nv``).
-        nthread: rollout threads (default ``min(2, os.cpu_count())``; 0 or 1 runs on the calling thread).
+        nthread: rollout threads (default :func:`hlmdp.utils.mujoco_threads`: ``$HLMDP_THREADS``, which
+            parallel workers set to 1, else ``min(2, os.cpu_count())``; 0 or 1 runs on the calling thread).
 
     States are MuJoCo ``mjSTATE_FULLPHYSICS`` vectors ``(E, nstate)`` = ``[time, qpos, qvel, ...]``.
     Use as a context manager (or call :meth:`close`) so the pool is shut down.
@@ -210,7 +227,7 @@ class Simulator:
         from mujoco import rollout
 
         self.model = model
-        self.nthread = min(2, os.cpu_count() or 1) if nthread is None else int(nthread)
+        self.nthread = mujoco_threads() if nthread is None else int(nthread)
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(model, self.spec)
         self.qpos = slice(1, 1 + model.nq)
@@ -403,6 +420,7 @@ def cache_key(xml: str, settings: Settings) -> str:
     blob = json.dumps(
         {
             "format": FORMAT_VERSION,
+            "rng": RNG_SCHEME,
             "mujoco": mujoco.__version__,
             "xml": hashlib.sha256(compiled_xml(xml).encode()).hexdigest(),
             "settings": settings.as_dict(),
@@ -526,6 +544,109 @@ def _blocked(model: Any, grid: Grid) -> np.ndarray:
     return blocked
 
 
+@dataclass(frozen=True)
+class SampleChunk:
+    """One unit of sampling work: plain data only (picklable for any backend, no ``MjModel``).
+
+    Attributes:
+        xml: the scene's self-contained MJCF XML (each worker compiles it; compiled models are cached
+            per process).
+        settings: the discretisation :class:`Settings`.
+        start, stop: the free-cell range ``[start, stop)`` (interior indices) this chunk samples.
+        seed: the chunk's ``numpy.random.SeedSequence`` (``SeedSequence(settings.seed, spawn_key=(k,))``).
+        nthread: rollout threads (None: :func:`hlmdp.utils.mujoco_threads`, 1 in parallel workers).
+    """
+
+    xml: str
+    settings: Settings
+    start: int
+    stop: int
+    seed: np.random.SeedSequence
+    nthread: int | None = None
+
+
+def chunk_seed(settings: Settings, k: int) -> np.random.SeedSequence:
+    """The seed of sampling chunk ``k`` (RNG scheme 2): ``SeedSequence(settings.seed, spawn_key=(k,))``,
+    i.e. ``SeedSequence(settings.seed).spawn(k + 1)[k]``."""
+    return np.random.SeedSequence(settings.seed, spawn_key=(int(k),))
+
+
+@functools.lru_cache(maxsize=4)
+def _layout(xml: str, settings: Settings) -> tuple[Any, Grid, np.ndarray, np.ndarray, np.ndarray]:
+    """``(model, grid, blocked (n_all,), box_lo (n, d), box_hi (n, d))``: the compiled model and each free
+    cell's start box (kept ``margin`` away from faces next to blocked or outer cells). Cached per process,
+    so a worker compiles a scene once however many chunks it samples."""
+    from hlmdp.mujoco.scenes import compile_xml
+
+    model = compile_xml(xml)
+    grid = Grid(settings)
+    blocked = _blocked(model, grid) if settings.walls else np.zeros(grid.n_all, dtype=bool)
+    multi = grid.unflat(np.flatnonzero(~blocked))
+    n = len(multi)
+    lo_c = grid.cell_lo(multi)
+    shrink_lo, shrink_hi = np.zeros((n, grid.d)), np.zeros((n, grid.d))
+    for k in range(grid.d):
+        for sgn, shrink in ((-1, shrink_lo), (1, shrink_hi)):
+            nb = multi.copy()
+            nb[:, k] += sgn
+            if grid.wrap[k]:
+                nb[:, k] %= grid.cells[k]
+                off = np.zeros(n, dtype=bool)
+            else:
+                off = (nb[:, k] < 0) | (nb[:, k] >= grid.cells[k])
+            nb = np.clip(nb, 0, grid.cells - 1)
+            shrink[:, k] = off | blocked[grid.flat(nb)]
+    box_lo = lo_c + settings.margin * shrink_lo
+    box_hi = lo_c + grid.width - settings.margin * shrink_hi
+    return model, grid, blocked, box_lo, box_hi
+
+
+def sample_chunk(chunk: SampleChunk) -> dict[str, Any]:
+    """Sample the macro-steps of one chunk of free cells (a pure work function for :func:`hlmdp.parallel.map`).
+
+    Each cell gets ``settings.samples`` starts uniform in its start box and controls uniform in the
+    actuators' ``ctrlrange``, drawn (in this order) from ``default_rng(chunk.seed)``; the result depends on
+    the chunk's data only, so it is the same, bit for bit, on every backend. A deterministic share of the
+    landings (at least :data:`DRIFT_SAMPLES` over all chunks) is continued with zero control for
+    :data:`DRIFT_STEPS` steps to measure the residual drift.
+
+    Returns:
+        ``start``, ``end`` ``(m * samples, d)`` qpos and ``ctrl`` ``(m * samples, nu)`` (cell-major,
+        ``m = stop - start``), ``drift`` ``(k,)`` in cells, ``steps`` (physics steps of the macro-steps).
+    """
+    s = chunk.settings
+    model, grid, _, box_lo, box_hi = _layout(chunk.xml, s)
+    n, M = len(box_lo), s.samples
+    if not 0 <= chunk.start < chunk.stop <= n:
+        raise ValueError(f"chunk cell range [{chunk.start}, {chunk.stop}) is not inside [0, {n})")
+    rng = np.random.default_rng(chunk.seed)
+    a, b = box_lo[chunk.start : chunk.stop], box_hi[chunk.start : chunk.stop]
+    m = len(a)
+    u = rng.random((m, M, grid.d))
+    start = (a[:, None, :] + u * (b - a)[:, None, :]).reshape(m * M, grid.d)
+    cr = model.actuator_ctrlrange
+    ctrl = rng.uniform(cr[:, 0], cr[:, 1], size=(m * M, model.nu))
+    n_drift = min(m * M, -(-DRIFT_SAMPLES * m // n))  # ceil(DRIFT_SAMPLES * m / n): >= DRIFT_SAMPLES in all
+    pick = rng.choice(m * M, size=n_drift, replace=False)
+    with Simulator(model, nthread=chunk.nthread) as sim:
+        final = sim.macro(sim.states_at(start), ctrl, s.hold, s.brake)
+        steps = sim.steps
+        end = final[:, sim.qpos]
+        later = sim.macro(final[pick], np.zeros((len(pick), model.nu)), 1, DRIFT_STEPS - 1)
+        drift = np.abs(grid.delta(later[:, sim.qpos], end[pick]) / grid.width).max(axis=1)
+    return {"start": start, "ctrl": ctrl, "end": end, "drift": drift, "steps": int(steps)}
+
+
+def chunks(xml: str, settings: Settings, n: int, *, nthread: int | None = None) -> list[SampleChunk]:
+    """The sampling chunks of ``n`` free cells: ``settings.chunk`` cells each, chunk ``k`` seeded by
+    :func:`chunk_seed` (fixed by the settings, never by the worker count)."""
+    step = settings.chunk
+    return [
+        SampleChunk(xml, settings, a, min(a + step, n), chunk_seed(settings, k), nthread)
+        for k, a in enumerate(range(0, n, step))
+    ]
+
+
 def build_graph(
     xml: str,
     settings: Settings,
@@ -534,27 +655,40 @@ def build_graph(
     cache: bool = True,
     nthread: int | None = None,
     quiet: bool | None = None,
+    backend: str = "serial",
+    workers: int | None = None,
+    address: str | None = None,
 ) -> CellGraph:
     """Sample (or load from the cache) the cell graph of a model.
+
+    The sampling is split into :class:`SampleChunk` s of ``settings.chunk`` free cells mapped with
+    :func:`hlmdp.parallel.map`; the graph is identical, bit for bit, for every backend and worker count.
 
     Args:
         xml: self-contained MJCF XML (e.g. ``read_model(scene, render=False)`` or an inline string).
         settings: the discretisation :class:`Settings`.
         name: scene name (cache file name and LMDP name).
         cache: read and write the on-disk cache.
-        nthread: rollout threads (default ``min(2, cpu_count)``; the graph does not depend on it).
+        nthread: rollout threads per chunk on the serial backend (default
+            :func:`hlmdp.utils.mujoco_threads`; parallel workers use one each). The graph does not depend on it.
         quiet: silence the progress bar.
+        backend: ``"serial"`` (default), ``"process"``, ``"ray"`` or ``"dask"`` (:mod:`hlmdp.parallel`).
+        workers: worker count for the parallel backends (default all cores / the cluster's).
+        address: ray/dask cluster address (``"ray://host:10001"``, ``"tcp://host:8786"``); None: a local one.
 
     Returns:
         A :class:`CellGraph` (``report["build_s"]`` is the sampling time, 0 work when loaded).
 
     Raises:
-        ValueError: bad XML, a model the grid does not fit, or a grid without free cells.
+        ValueError: bad XML, a model the grid does not fit, a grid without free cells, or a bad backend.
     """
     import mujoco
 
+    from hlmdp import parallel
+
     if not isinstance(settings, Settings):
         raise TypeError(f"settings must be a hlmdp.mujoco.discretise.Settings, got {type(settings).__name__}")
+    parallel._check(backend, workers)
     t0 = time.perf_counter()
     from hlmdp.mujoco.scenes import compile_xml
 
@@ -570,57 +704,32 @@ def build_graph(
         except Exception as err:  # corrupt or stale: rebuild, never trust it
             warnings.warn(f"graph cache {path} is unusable ({err}); rebuilding", stacklevel=2)
 
-    grid = Grid(settings)
-    blocked = _blocked(model, grid) if settings.walls else np.zeros(grid.n_all, dtype=bool)
+    _, grid, blocked, _, _ = _layout(xml, settings)
     index = -np.ones(grid.n_all, dtype=np.int64)
     index[~blocked] = np.arange(int((~blocked).sum()))
     n = int((~blocked).sum())
     if n == 0:
         raise ValueError(f"{name}: every cell of the grid is blocked by walls")
-    flat = np.flatnonzero(~blocked)
-    multi = grid.unflat(flat)
     M = settings.samples
-    rng = np.random.default_rng(settings.seed)
 
-    # Start points: uniform in each cell, kept `margin` away from faces next to blocked/outer cells.
-    lo_c = grid.cell_lo(multi)
-    shrink_lo, shrink_hi = np.zeros((n, grid.d)), np.zeros((n, grid.d))
-    for k in range(grid.d):
-        for sgn, shrink in ((-1, shrink_lo), (1, shrink_hi)):
-            nb = multi.copy()
-            nb[:, k] += sgn
-            if grid.wrap[k]:
-                nb[:, k] %= grid.cells[k]
-                off = np.zeros(n, dtype=bool)
-            else:
-                off = (nb[:, k] < 0) | (nb[:, k] >= grid.cells[k])
-            nb = np.clip(nb, 0, grid.cells - 1)
-            shrink[:, k] = off | blocked[grid.flat(nb)]
-    a = lo_c + settings.margin * shrink_lo
-    b = lo_c + grid.width - settings.margin * shrink_hi
-    u = rng.random((n, M, grid.d))
-    start = (a[:, None, :] + u * (b - a)[:, None, :]).reshape(n * M, grid.d)
-    cell = np.repeat(np.arange(n), M)
-    cr = model.actuator_ctrlrange
-    ctrl = rng.uniform(cr[:, 0], cr[:, 1], size=(n * M, model.nu))
-
-    end = np.empty_like(start)
+    work = chunks(xml, settings, n, nthread=nthread if backend == "serial" else None)
     t_sample = time.perf_counter()
-    with Simulator(model, nthread=nthread) as sim:
-        states = sim.states_at(start)
-        bar = progress(range(0, n * M, CHUNK), desc=f"sampling {name}", quiet=quiet)
-        finals = []
-        for a0 in bar:
-            b0 = min(a0 + CHUNK, n * M)
-            finals.append(sim.macro(states[a0:b0], ctrl[a0:b0], settings.hold, settings.brake))
-        final = np.concatenate(finals)
-        end[:] = final[:, sim.qpos]
-        sample_steps = sim.steps
-        t_sampled = time.perf_counter() - t_sample
-        # Residual drift: keep braking for DRIFT_STEPS more steps from a subsample of landings.
-        pick = rng.choice(n * M, size=min(512, n * M), replace=False)
-        later = sim.macro(final[pick], np.zeros((len(pick), model.nu)), 1, DRIFT_STEPS - 1)
-        drift = np.abs(grid.delta(later[:, sim.qpos], end[pick]) / grid.width).max(axis=1)
+    parts = parallel.map(
+        sample_chunk,
+        work,
+        backend=backend,
+        workers=workers,
+        address=address,
+        quiet=quiet,
+        desc=f"sampling {name}",
+    )
+    t_sampled = time.perf_counter() - t_sample
+    start = np.concatenate([p["start"] for p in parts])
+    ctrl = np.concatenate([p["ctrl"] for p in parts])
+    end = np.concatenate([p["end"] for p in parts])
+    drift = np.concatenate([p["drift"] for p in parts])
+    sample_steps = sum(p["steps"] for p in parts)
+    cell = np.repeat(np.arange(n), M)
 
     nxt, in_wall, outside = _locate(grid, index, end)
     counts = sp.csr_matrix((np.ones(n * M), (cell, nxt)), shape=(n, n))
@@ -660,10 +769,14 @@ def build_graph(
         "self_loop_share": float(P_diag.mean()),
         "drift_max_cells": drift_max,
         "drift_p99_cells": float(np.percentile(drift, 99)),
+        "drift_samples": len(drift),
         "physics_steps": int(sample_steps),
         "sampling_s": t_sampled,
         "steps_per_s": sample_steps / max(t_sampled, 1e-9),
-        "nthread": min(2, os.cpu_count() or 1) if nthread is None else int(nthread),
+        "chunks": len(work),
+        "backend": backend,
+        "workers": workers,
+        "nthread": (mujoco_threads() if nthread is None else int(nthread)) if backend == "serial" else 1,
         "mujoco": mujoco.__version__,
     }
     lm = _lmdp(counts, settings, grid, index, name)
@@ -683,12 +796,18 @@ def discretise(
     cache: bool = True,
     nthread: int | None = None,
     quiet: bool | None = None,
+    backend: str = "serial",
+    workers: int | None = None,
+    address: str | None = None,
     **overrides: Any,
 ) -> CellGraph:
     """The cell graph of a registered scene (:data:`hlmdp.mujoco.scenes.SCENES`), with setting overrides.
 
+    ``backend``, ``workers`` and ``address`` choose where the sampling chunks run (:func:`build_graph`).
+
     Example:
         >>> g = discretise("point_mass_four_rooms", samples=32)  # doctest: +SKIP
+        >>> g = discretise("reacher3", backend="process", workers=2)  # doctest: +SKIP
         >>> z = g.lmdp.solve(g.region_goal(scene("point_mass_four_rooms").tasks["corner"]))  # doctest: +SKIP
     """
     from hlmdp.mujoco.scenes import read_model
@@ -702,4 +821,7 @@ def discretise(
         cache=cache,
         nthread=nthread,
         quiet=quiet,
+        backend=backend,
+        workers=workers,
+        address=address,
     )

@@ -1,0 +1,139 @@
+"""Chunked graph sampling: the same graph, bit for bit, on every backend and worker count."""
+
+import importlib
+
+import numpy as np
+import pytest
+from mujoco_models import TINY, tiny_settings
+
+from hlmdp import parallel
+from hlmdp.mujoco.discretise import RNG_SCHEME, SampleChunk, Simulator, build_graph, cache_key, sample_chunk
+
+disc = importlib.import_module("hlmdp.mujoco.discretise")  # the package re-exports a function of this name
+
+
+def assert_same_graph(a, b):
+    assert a.n == b.n
+    assert (a.counts != b.counts).nnz == 0
+    for k in ("cell", "next", "start", "end", "ctrl"):
+        np.testing.assert_array_equal(a.samples[k], b.samples[k])  # exact, not allclose
+    for k in ("drift_max_cells", "drift_p99_cells", "drift_samples", "physics_steps", "chunks"):
+        assert a.report[k] == b.report[k], k
+
+
+def build(**kw):
+    s = tiny_settings(samples=8, chunk=kw.pop("chunk", 4))
+    return build_graph(TINY, s, name="tiny", cache=False, quiet=True, **kw)
+
+
+@pytest.fixture(scope="module")
+def serial():
+    return build(backend="serial", nthread=1)
+
+
+def test_serial_and_process_graphs_identical(serial):
+    assert serial.report["chunks"] == 6  # 22 free cells in chunks of 4
+    two = build(backend="process", workers=2)
+    assert_same_graph(serial, two)
+    assert two.report["backend"] == "process" and two.report["nthread"] == 1
+    # the worker count does not enter either
+    assert_same_graph(serial, build(backend="process", workers=1))
+    # nor the serial rollout threads
+    assert_same_graph(serial, build(backend="serial", nthread=2))
+
+
+@pytest.mark.parametrize("backend", ["ray", "dask"])
+def test_optional_backends_build_the_same_graph(serial, backend):
+    pytest.importorskip(
+        "ray" if backend == "ray" else "dask.distributed", reason=f"{backend} extra not installed"
+    )
+    assert_same_graph(serial, build(backend=backend, workers=2))
+
+
+def test_chunks_are_seeded_by_index_not_by_position(serial):
+    # chunk k draws from SeedSequence(seed).spawn(k + 1)[k]; chunk 1 samples cells 4..7
+    s = tiny_settings(samples=8, chunk=4)
+    part = sample_chunk(SampleChunk(TINY, s, 4, 8, disc.chunk_seed(s, 1), 1))
+    assert part["start"].shape == (4 * 8, 2) and part["ctrl"].shape == (4 * 8, 2)
+    rng = np.random.default_rng(np.random.SeedSequence(0).spawn(2)[1])
+    _, _, _, box_lo, box_hi = disc._layout(TINY, s)
+    a, b = box_lo[4:8, None, :], box_hi[4:8, None, :]
+    start = (a + rng.random((4, 8, 2)) * (b - a)).reshape(32, 2)
+    ctrl = rng.uniform(-1, 1, size=(32, 2))
+    np.testing.assert_array_equal(part["start"], start)
+    np.testing.assert_array_equal(part["ctrl"], ctrl)
+    # the serial graph holds exactly these samples for cells 4..7 (stored sorted by (cell, next))
+    mine = np.isin(serial.samples["cell"], [4, 5, 6, 7])
+    got = serial.samples["ctrl"][mine]
+    np.testing.assert_array_equal(np.sort(got, axis=0), np.sort(ctrl, axis=0))
+    # the same chunk twice: the same numbers (a pure function)
+    again = sample_chunk(SampleChunk(TINY, s, 4, 8, disc.chunk_seed(s, 1), 2))
+    for k in part:
+        np.testing.assert_array_equal(part[k], again[k])
+
+
+def test_chunk_size_is_a_setting_and_enters_the_key(serial):
+    other = build(chunk=5)
+    assert other.report["chunks"] == 5
+    assert not np.array_equal(np.sort(other.samples["ctrl"], axis=0), np.sort(serial.samples["ctrl"], axis=0))
+    assert other.key != serial.key
+
+
+def test_rng_scheme_enters_the_cache_key(monkeypatch):
+    s = tiny_settings(samples=8)
+    assert RNG_SCHEME == 2
+    k2 = cache_key(TINY, s)
+    monkeypatch.setattr(disc, "RNG_SCHEME", 1)
+    assert cache_key(TINY, s) != k2
+
+
+def test_bad_chunks_and_backends():
+    s = tiny_settings(samples=8, chunk=4)
+    with pytest.raises(ValueError, match=r"chunk cell range \[20, 30\) is not inside \[0, 22\)"):
+        sample_chunk(SampleChunk(TINY, s, 20, 30, disc.chunk_seed(s, 5)))
+    with pytest.raises(ValueError, match="chunk must be an integer >= 1"):
+        tiny_settings(chunk=0)
+    with pytest.raises(ValueError, match="unknown backend 'mpi'"):
+        build_graph(TINY, s, cache=False, backend="mpi")
+    with pytest.raises(ValueError, match="workers must be a positive int"):
+        build_graph(TINY, s, cache=False, backend="process", workers=0)
+
+
+def _threads(_):
+    from hlmdp.mujoco.scenes import compile_xml
+
+    with Simulator(compile_xml(TINY)) as sim:
+        return sim.nthread
+
+
+def test_simulator_threads_follow_hlmdp_threads(monkeypatch):
+    monkeypatch.setenv("HLMDP_THREADS", "3")
+    assert _threads(None) == 3
+    monkeypatch.delenv("HLMDP_THREADS")
+    # parallel workers pin MuJoCo to one thread
+    assert parallel.map(_threads, [0, 1], backend="process", workers=2, quiet=True) == [1, 1]
+
+
+def test_demo_cli_samples_on_a_process_pool(tmp_path, monkeypatch):
+    """``hlmdp demo --backend process --workers 2`` builds the graph a serial build gives (same samples)."""
+    import json
+
+    from hlmdp.cli import main as cli_main
+    from hlmdp.mujoco.discretise import discretise
+
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "demo"
+    rc = cli_main(
+        ["demo", "point_mass_open", "--out", str(out), "--quick", "--samples", "8", "--episodes", "2",
+         "--K", "4", "--max-steps", "5", "--no-video", "--quiet", "--backend", "process", "--workers", "2"]
+    )  # fmt: skip
+    assert rc == 0
+    g = json.loads((out / "summary.json").read_text())["graph"]
+    assert g["backend"] == "process" and g["workers"] == 2 and g["chunks"] == 10  # 625 cells / 64
+    ref = discretise("point_mass_open", samples=8, cache=False, quiet=True)
+    assert g["key"] == ref.key[:16]
+    cached = discretise("point_mass_open", samples=8, quiet=True)  # the demo's graph, from the cache
+    assert cached.from_cache
+    assert (cached.counts != ref.counts).nnz == 0
+    for k in ref.samples:
+        np.testing.assert_array_equal(cached.samples[k], ref.samples[k])
