@@ -14,6 +14,9 @@ Todorov's importance weight ``w = p/u`` (config ``weighted=True``, the SPEC defa
 the same agents are also run with the unweighted update of Alg. 1 (``w = 1``), reported as ``curves_literal``.
 Entering a non-goal boundary counts as ``max_steps`` (appendix A.4).
 
+Per seed (:func:`run_seed`: seeds run on any backend and resume), each agent's runs are reduced to
+per-epoch sums and centred sums of squares, pooled exactly over seeds by :func:`combine`.
+
 Results: ``curves[agent]`` (mean steps per epoch over all runs, length 4 x 500 = 2000) and ``sd[agent]``
 (standard deviation over runs), ``success[agent]`` (fraction of episodes ending at the goal per epoch),
 ``optimal_steps[task]`` (expected steps to absorption under the optimal controlled dynamics from a uniform
@@ -51,50 +54,94 @@ def random_walk_steps(lm, q_B: np.ndarray, max_steps: int) -> float:
     return expected + max_steps * (1.0 - reached)
 
 
-def _agents(lm, tasks, config, seeds, weighted: bool) -> dict:
+def _agents(lm, tasks, config, seed: int, weighted: bool) -> dict:
+    """One seed's sufficient statistics per agent: ``n`` runs, per-epoch ``sum`` and centred sum of squares
+    ``m2`` of the steps, per-epoch ``success`` sum, per-task ``init_error`` sum (so seeds pool exactly)."""
     library = TaskBasis.from_lmdp(lm)
     out = {}
     for init in AGENTS:
-        steps, success, init_err = [], [], []
-        for seed in seeds:
-            res = offline_mlmdp(
-                lm,
-                tasks,
-                init=init,
-                library=library,
-                epochs=int(config["epochs"]),
-                max_steps=int(config["max_steps"]),
-                runs=int(config["runs"]),
-                seed=np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0]),
-                sampling=config["sampling"],
-                weighted=weighted,
-                alpha0=float(config["alpha0"]),
-                decay=float(config["decay"]),
-            )
-            steps.append(res.steps)
-            success.append(res.success)
-            init_err.append(res.init_error)
-        out[init] = (np.concatenate(steps), np.concatenate(success), np.concatenate(init_err))
+        res = offline_mlmdp(
+            lm,
+            tasks,
+            init=init,
+            library=library,
+            epochs=int(config["epochs"]),
+            max_steps=int(config["max_steps"]),
+            runs=int(config["runs"]),
+            seed=np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0]),
+            sampling=config["sampling"],
+            weighted=weighted,
+            alpha0=float(config["alpha0"]),
+            decay=float(config["decay"]),
+        )
+        steps = np.asarray(res.steps, dtype=float)
+        m = steps.mean(axis=0)
+        out[init] = {
+            "n": len(steps),
+            "sum": steps.sum(axis=0),
+            "m2": ((steps - m) ** 2).sum(axis=0),
+            "success": np.asarray(res.success, dtype=float).sum(axis=0),
+            "init_error": np.asarray(res.init_error, dtype=float).sum(axis=0),
+        }
     return out
 
 
-def _summaries(raw: dict, names: list[str], epochs: int) -> dict:
+def _pool(stats: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and standard deviation over all runs of all seeds (Chan et al.'s pairwise update of the centred
+    sums of squares; with one seed exactly ``steps.mean(0)`` and ``steps.std(0)``), success rate, init error."""
+    n = stats[0]["n"]
+    mean = np.asarray(stats[0]["sum"], dtype=float) / n
+    m2 = np.asarray(stats[0]["m2"], dtype=float)
+    succ = np.asarray(stats[0]["success"], dtype=float)
+    err = np.asarray(stats[0]["init_error"], dtype=float)
+    for st in stats[1:]:
+        nb = st["n"]
+        mb = np.asarray(st["sum"], dtype=float) / nb
+        delta = mb - mean
+        m2 = m2 + np.asarray(st["m2"], dtype=float) + delta**2 * n * nb / (n + nb)
+        mean = mean + delta * nb / (n + nb)
+        succ = succ + np.asarray(st["success"], dtype=float)
+        err = err + np.asarray(st["init_error"], dtype=float)
+        n += nb
+    return mean, np.sqrt(m2 / n), succ / n, err / n
+
+
+def _summaries(per_seed: list[dict], names: list[str], epochs: int) -> dict:
     a, b = min(20, epochs), min(50, epochs)
     res = {"curves": {}, "sd": {}, "success": {}, "first20": {}, "last50": {}, "init_error": {}}
-    for init, (steps, success, err) in raw.items():
-        m = steps.mean(axis=0)
+    for init in AGENTS:
+        m, sd, success, err = _pool([p[init] for p in per_seed])
         res["curves"][init] = m
-        res["sd"][init] = steps.std(axis=0)
-        res["success"][init] = success.mean(axis=0)
+        res["sd"][init] = sd
+        res["success"][init] = success
         res["first20"][init] = {t: float(m[j * epochs : j * epochs + a].mean()) for j, t in enumerate(names)}
         res["last50"][init] = {
             t: float(m[(j + 1) * epochs - b : (j + 1) * epochs].mean()) for j, t in enumerate(names)
         }
-        res["init_error"][init] = {t: float(err[:, j].mean()) for j, t in enumerate(names)}
+        res["init_error"][init] = {t: float(err[j]) for j, t in enumerate(names)}
     return res
 
 
-def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+def _check(config: dict) -> None:
+    if not isinstance(config["weighted"], bool) or not isinstance(config["literal"], bool):
+        raise ValueError("weighted and literal must be true or false")
+
+
+def run_seed(config: dict, seed: int, *, quiet: bool) -> dict:
+    """One seed: every agent's statistics (``weighted``, and ``literal`` when asked) for :func:`combine`."""
+    _check(config)
+    lm = four_rooms()
+    corners = lm.meta["corners"]
+    tasks = [lm.goal(corners[t]) for t in config["tasks"]]
+    out = {"weighted": _agents(lm, tasks, config, seed, weighted=config["weighted"])}
+    if config["literal"]:
+        out["literal"] = _agents(lm, tasks, config, seed, weighted=False)
+    return out
+
+
+def combine(config: dict, per_seed: list[dict]) -> dict:
+    """Pool the seeds' statistics; add the optimal and random-walk references."""
+    _check(config)
     lm = four_rooms()
     names = list(config["tasks"])
     corners = lm.meta["corners"]
@@ -104,20 +151,18 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
         t: float(hitting_times(lm.controlled(lm.solve(q)), lm.n_interior).mean())
         for t, q in zip(names, tasks, strict=True)
     }
-    if not isinstance(config["weighted"], bool) or not isinstance(config["literal"], bool):
-        raise ValueError("weighted and literal must be true or false")
-    out = _summaries(_agents(lm, tasks, config, seeds, weighted=config["weighted"]), names, epochs)
+    out = _summaries([p["weighted"] for p in per_seed], names, epochs)
     out["update"] = f"{config['sampling']} sampling, " + (
         "importance-weighted (SPEC default)" if config["weighted"] else "literal Alg. 1 (unweighted)"
     )
     out["optimal_steps"] = optimal
     out["tasks"] = names
-    out["runs_total"] = int(config["runs"]) * len(seeds)
+    out["runs_total"] = int(config["runs"]) * len(per_seed)
     out["random_steps"] = {
         t: random_walk_steps(lm, q, int(config["max_steps"])) for t, q in zip(names, tasks, strict=True)
     }
     if config["literal"]:
-        lit = _summaries(_agents(lm, tasks, config, seeds, weighted=False), names, epochs)
+        lit = _summaries([p["literal"] for p in per_seed], names, epochs)
         out["curves_literal"] = lit["curves"]
         out["sd_literal"] = lit["sd"]
         out["first20_literal"] = lit["first20"]
@@ -154,7 +199,8 @@ EXPERIMENT = Experiment(
     id="fig3_3",
     title="Offline multitask LMDP: exact composition vs roll-over vs reset (four rooms)",
     thesis="Fig 3.3 / A.3",
-    run=run,
+    run_seed=run_seed,
+    combine=combine,
     plot=plot,
     config={
         "seeds": 1,

@@ -27,7 +27,8 @@ weight). Trajectories are random, estimates carry no sampling noise. The literal
 
 The reported error is normalised: ``init_error = ||z* - z0||_2 / ||z*||_2`` (over all states).
 
-Results: ``init_error`` and ``mean_steps`` (one value per run, seeds concatenated; a non-goal boundary or a
+Per seed (:func:`run_seed`, so seeds run on any backend and resume): the seed's runs; :func:`combine` pools
+them. Results: ``init_error`` and ``mean_steps`` (one value per run, seeds concatenated; a non-goal boundary or a
 time-out counts ``max_steps``), ``pearson_r``, least-squares ``slope`` / ``intercept`` of mean steps on
 init error, ``success_rate``, ``pearson_r_per_seed``, and the smoothed curve (Eqn A.6 centred window of
 ``smooth_k`` runs, ordered by init error) with its windowed standard deviation for the plot.
@@ -43,46 +44,57 @@ from hlmdp.experiment import Experiment
 from hlmdp.utils import smooth
 
 
-def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+def _check(config: dict) -> None:
     if not isinstance(config["weighted"], bool):
         raise ValueError(f"weighted must be true or false (JSON), got {config['weighted']!r}")
     if config["boundary_prior"] not in ("interpolated", "known"):
         raise ValueError(
             f"boundary_prior must be 'interpolated' or 'known', got {config['boundary_prior']!r}"
         )
+    corners = four_rooms().meta["corners"]
+    if config["task"] not in corners:
+        raise ValueError(f"task must be one of {sorted(corners)}, got {config['task']!r}")
+
+
+def run_seed(config: dict, seed: int, *, quiet: bool) -> dict:
+    """One seed's ``runs`` runs: ``init_error`` and ``mean_steps`` ``(runs,)``, ``success`` and ``pearson_r``."""
+    _check(config)
     lm = four_rooms()
-    if config["task"] not in lm.meta["corners"]:
-        raise ValueError(f"task must be one of {sorted(lm.meta['corners'])}, got {config['task']!r}")
     q_B = lm.goal([lm.meta["corners"][config["task"]]])
     z_star = lm.solve(q_B)
     R = int(config["runs"])
-    errs, steps, succ, r_seed = [], [], [], []
-    for seed in seeds:
-        rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
-        lam = np.linspace(0.0, 1.0, R)[:, None]
-        z_rand = rng.random((R, lm.n_states))
-        z_rand *= np.linalg.norm(z_star) / np.linalg.norm(z_rand, axis=1, keepdims=True)
-        z0 = lam * z_star + (1.0 - lam) * z_rand
-        if config["boundary_prior"] == "known":  # the task's q_B is given up front (as in A.3)
-            z0[:, lm.n_interior :] = q_B
-        err = np.linalg.norm(z0 - z_star, axis=1) / np.linalg.norm(z_star)
-        agent = ZLearning(
-            lm,
-            R,
-            seed=rng,
-            sampling=config["sampling"],
-            weighted=config["weighted"],
-            alpha0=float(config["alpha0"]),
-            decay=float(config["decay"]),
-        )
-        agent.set_task(q_B, z0=z0)
-        curves = agent.train(int(config["epochs"]), int(config["max_steps"]), quiet=quiet)
-        ms = curves.steps.mean(axis=1)
-        errs.append(err)
-        steps.append(ms)
-        succ.append(curves.success.mean())
-        r_seed.append(float(np.corrcoef(err, ms)[0, 1]))
-    err, ms = np.concatenate(errs), np.concatenate(steps)
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+    lam = np.linspace(0.0, 1.0, R)[:, None]
+    z_rand = rng.random((R, lm.n_states))
+    z_rand *= np.linalg.norm(z_star) / np.linalg.norm(z_rand, axis=1, keepdims=True)
+    z0 = lam * z_star + (1.0 - lam) * z_rand
+    if config["boundary_prior"] == "known":  # the task's q_B is given up front (as in A.3)
+        z0[:, lm.n_interior :] = q_B
+    err = np.linalg.norm(z0 - z_star, axis=1) / np.linalg.norm(z_star)
+    agent = ZLearning(
+        lm,
+        R,
+        seed=rng,
+        sampling=config["sampling"],
+        weighted=config["weighted"],
+        alpha0=float(config["alpha0"]),
+        decay=float(config["decay"]),
+    )
+    agent.set_task(q_B, z0=z0)
+    curves = agent.train(int(config["epochs"]), int(config["max_steps"]), quiet=quiet)
+    ms = curves.steps.mean(axis=1)
+    return {
+        "init_error": err,
+        "mean_steps": ms,
+        "success": float(curves.success.mean()),
+        "pearson_r": float(np.corrcoef(err, ms)[0, 1]),
+    }
+
+
+def combine(config: dict, per_seed: list[dict]) -> dict:
+    """Pool the seeds' runs (concatenated in seed order) and fit the line and the smoothed curve."""
+    err = np.concatenate([np.asarray(r["init_error"], dtype=float) for r in per_seed])
+    ms = np.concatenate([np.asarray(r["mean_steps"], dtype=float) for r in per_seed])
     slope, intercept = np.polyfit(err, ms, 1)
     order = np.argsort(err, kind="stable")
     k = int(config["smooth_k"])
@@ -92,10 +104,10 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
         "init_error": err,
         "mean_steps": ms,
         "pearson_r": float(np.corrcoef(err, ms)[0, 1]),
-        "pearson_r_per_seed": r_seed,
+        "pearson_r_per_seed": [float(r["pearson_r"]) for r in per_seed],
         "slope": float(slope),
         "intercept": float(intercept),
-        "success_rate": float(np.mean(succ)),
+        "success_rate": float(np.mean([r["success"] for r in per_seed])),
         "optimal_mean_steps": float(ms[np.argmin(err)]),
         "smoothed_error": err[order],
         "smoothed_mean": mean_s,
@@ -129,7 +141,8 @@ EXPERIMENT = Experiment(
     id="fig3_4",
     title="Mean steps to goal rise linearly with the initialisation error of z-learning",
     thesis="Fig 3.4 (Sec. 3.3, appendix A.4)",
-    run=run,
+    run_seed=run_seed,
+    combine=combine,
     plot=plot,
     config={
         "seeds": 1,

@@ -28,6 +28,9 @@ Policies, all evaluated by :func:`hlmdp.evaluate.evaluate` (``eval_episodes`` ep
 observation and solves zero-shot; tabular Q over cells is not applicable there (the target is not part of
 the cell, so one Q table cannot serve every target).
 
+Per seed (:func:`run_seed`: seeds run on any backend and resume) every policy's per-episode success and
+steps; :func:`combine` pools them exactly as :func:`hlmdp.evaluate.evaluate` pools several seeds.
+
 Results: per env and task, ``lmdp`` / ``random`` / ``qlearning[budget]`` each with ``success`` (mean),
 ``success_sd`` (spread over seeds) and ``steps`` (mean env steps, failures counted at the limit).
 """
@@ -56,12 +59,21 @@ ENVS = {
 }
 
 
-def _summary(res: dict) -> dict:
-    return {
-        "success": res["success"]["mean"],
-        "success_sd": res["success"]["sd_over_seeds"],
-        "steps": res["steps"]["mean"],
-    }
+def _episodes(res: dict) -> dict:
+    """One seed's per-episode ``success`` and ``steps`` ``(episodes,)`` from :func:`hlmdp.evaluate.evaluate`."""
+    return {m: np.asarray(res[m]["per_episode"][0], dtype=float) for m in ("success", "steps")}
+
+
+def _summary(rows: list[dict]) -> dict:
+    """Pool the seeds' episodes as :func:`hlmdp.evaluate.evaluate` does over several seeds: ``mean`` over all
+    episodes, ``sd`` of the per-seed means (``ddof=1``; 0 for one seed)."""
+    out = {}
+    for m in ("success", "steps"):
+        v = np.stack([np.asarray(r[m], dtype=float) for r in rows])  # (seeds, episodes)
+        out[m] = float(v.mean())
+        if m == "success":
+            out["success_sd"] = float(v.mean(axis=1).std(ddof=1)) if len(v) > 1 else 0.0
+    return {"success": out["success"], "success_sd": out["success_sd"], "steps": out["steps"]}
 
 
 def _grid_tasks(env) -> tuple[list[dict], object, list[np.ndarray]]:
@@ -82,7 +94,8 @@ def _composition_error(lm, goal_sets: list[np.ndarray]) -> float:
     return float(np.max(np.abs(Z[:n].sum(axis=1) - z_or[:n]) / z_or[:n]))
 
 
-def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+def run_seed(config: dict, seed: int, *, quiet: bool) -> dict:
+    """One seed: per-episode success and steps of every policy on every env and task (pooled by :func:`combine`)."""
     import gymnasium as gym
 
     import hlmdp  # noqa: F401 - registers the ids
@@ -94,7 +107,8 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
     budgets = [int(b) for b in config["budgets"]]
     E = int(config["eval_episodes"])
     q_kw = dict(config.get("qlearning", {}))
-    out: dict = {"budgets": budgets, "envs": {}}
+    seeds = [seed]
+    out: dict = {"envs": {}}
     for label in config["envs"]:
         spec = ENVS[label]
         env = gym.make(spec["id"])
@@ -113,13 +127,13 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
         rec: dict = {"env_id": spec["id"], "composition_error": _composition_error(lm, parts)}
         for name, opts in zip(("base", "composed"), tasks, strict=True):
             r: dict = {"options": opts}
-            r["lmdp"] = _summary(
+            r["lmdp"] = _episodes(
                 evaluate(
                     env, lambda e, s, o=opts: LMDPPolicy.for_env(e, options=o, seed=s), episodes=E,
                     seeds=seeds, options=opts, quiet=True,
                 )
             )  # fmt: skip
-            r["random"] = _summary(
+            r["random"] = _episodes(
                 evaluate(
                     env, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds, options=opts,
                     quiet=True,
@@ -132,7 +146,7 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
                     lambda e, s, b=b, o=opts: QLearningPolicy.train(e, episodes=b, seed=s, options=o, **q_kw),
                     episodes=E, seeds=seeds, options=opts, quiet=True,
                 )  # fmt: skip
-                r["qlearning"][str(b)] = _summary(res)
+                r["qlearning"][str(b)] = _episodes(res)
             rec[name] = r
         env.close()
         out["envs"][label] = rec
@@ -147,8 +161,30 @@ def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
             quiet=True,
         )
         rnd = evaluate(env_id, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds, quiet=True)
-        reach[env_id] = {"lmdp": _summary(lm_res), "random": _summary(rnd)}
+        reach[env_id] = {"lmdp": _episodes(lm_res), "random": _episodes(rnd)}
     out["reachers"] = reach
+    return out
+
+
+def combine(config: dict, per_seed: list[dict]) -> dict:
+    """Pool the seeds into the summaries (``success``, ``success_sd``, ``steps``) of every policy."""
+    out: dict = {"budgets": [int(b) for b in config["budgets"]], "envs": {}}
+    for label in config["envs"]:
+        recs = [p["envs"][label] for p in per_seed]
+        rec: dict = {"env_id": recs[0]["env_id"], "composition_error": recs[0]["composition_error"]}
+        for name in ("base", "composed"):
+            rs = [x[name] for x in recs]
+            rec[name] = {
+                "options": rs[0]["options"],
+                "lmdp": _summary([x["lmdp"] for x in rs]),
+                "random": _summary([x["random"] for x in rs]),
+                "qlearning": {b: _summary([x["qlearning"][b] for x in rs]) for b in rs[0]["qlearning"]},
+            }
+        out["envs"][label] = rec
+    out["reachers"] = {
+        env_id: {k: _summary([p["reachers"][env_id][k] for p in per_seed]) for k in ("lmdp", "random")}
+        for env_id in config.get("reachers", [])
+    }
     return out
 
 
@@ -191,7 +227,8 @@ EXPERIMENT = Experiment(
     id="gym_comparison",
     title="LMDP (offline composition, zero-shot) vs Q-learning vs random through the gymnasium API",
     thesis="issue 6 item 4 (Sec. 6.2 composition, App. A.5 Q-learning)",
-    run=run,
+    run_seed=run_seed,
+    combine=combine,
     plot=plot,
     config={
         "seeds": 5,

@@ -1,0 +1,90 @@
+"""Per-seed experiments on a process pool: identical results, and a killed run resumes without redoing seeds."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from hlmdp.experiment import find_experiments, run_experiment
+
+SET = {"runs": 2000, "epochs": 20}  # fig3_4 --quick with ~1 s per seed, so a kill lands half-way
+SEEDS = 6
+
+
+@pytest.fixture(scope="module")
+def experiments():
+    return find_experiments()
+
+
+def test_sweep_shaped_experiments_have_the_per_seed_form(experiments):
+    for exp_id in ("fig3_3", "fig3_4", "gym_comparison"):
+        e = experiments[exp_id]
+        assert e.run is None and e.run_seed is not None and e.combine is not None, exp_id
+
+
+def test_killed_process_run_resumes_and_matches_a_serial_run(experiments, tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "hlmdp", "experiment", "fig3_4", "--quick", "--seeds", str(SEEDS),
+           "--backend", "process", "--workers", "2", "--out", str(out), "--quiet"]  # fmt: skip
+    for k, v in SET.items():
+        cmd += ["--set", f"{k}={v}"]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    p = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL)
+    cells = out / ".cells" / "fig3_4"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(cells.glob("*/seed*.json"))) < 2:
+        time.sleep(0.02)
+    os.killpg(p.pid, signal.SIGKILL)  # the driver and its workers, as a crash or a lost node would
+    p.wait()
+    done = {f: (f.stat().st_ino, f.stat().st_mtime_ns) for f in cells.glob("*/seed*.json")}
+    assert 2 <= len(done) < SEEDS, f"killed after {len(done)} of {SEEDS} seeds"
+    assert not (out / "fig3_4.json").exists()
+
+    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, timeout=300)
+    for f, stamp in done.items():  # finished seeds were loaded, not run (and rewritten) again
+        assert (f.stat().st_ino, f.stat().st_mtime_ns) == stamp, f.name
+    assert len(list(cells.glob("*/seed*.json"))) == SEEDS
+    resumed = json.loads((out / "fig3_4.json").read_text())
+
+    ref = run_experiment(experiments["fig3_4"], tmp_path / "serial", quick=True, seeds=SEEDS, overrides=SET)
+    ref = json.loads((tmp_path / "serial" / "fig3_4.json").read_text())
+    assert resumed["results"] == ref["results"]  # bit for bit (floats compare exactly)
+    assert resumed["config"] == ref["config"] and resumed["seeds"] == ref["seeds"] == list(range(SEEDS))
+    assert len(set(resumed["results"]["pearson_r_per_seed"])) == SEEDS
+
+
+def test_fig3_3_process_pool_equals_serial(experiments, tmp_path):
+    e = experiments["fig3_3"]
+    a = run_experiment(e, tmp_path / "a", quick=True, seeds=2)
+    b = run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend="process", workers=2)
+    ja = json.loads((tmp_path / "a" / "fig3_3.json").read_text())
+    jb = json.loads((tmp_path / "b" / "fig3_3.json").read_text())
+    assert ja["results"] == jb["results"]
+    assert a["results"]["runs_total"] == b["results"]["runs_total"] == 2 * e.quick["runs"]
+
+
+def test_fig3_3_pooled_statistics_equal_those_of_all_runs(experiments):
+    import numpy as np
+
+    from experiments import fig3_3
+
+    rng = np.random.default_rng(0)
+    seeds = [rng.integers(1, 100, size=(n, 7)).astype(float) for n in (5, 3, 8)]
+
+    def stats(x):
+        m = x.mean(axis=0)
+        return {"n": len(x), "sum": x.sum(0), "m2": ((x - m) ** 2).sum(0), "success": (x > 50).sum(0),
+                "init_error": x[:, :4].sum(0)}  # fmt: skip
+
+    mean, sd, succ, err = fig3_3._pool([stats(x) for x in seeds])
+    allx = np.concatenate(seeds)
+    np.testing.assert_allclose(mean, allx.mean(0), rtol=1e-14)
+    np.testing.assert_allclose(sd, allx.std(0), rtol=1e-12)
+    np.testing.assert_allclose(succ, (allx > 50).mean(0), rtol=1e-14)
+    np.testing.assert_allclose(err, allx[:, :4].mean(0), rtol=1e-14)
+    one = fig3_3._pool([stats(seeds[0])])  # one seed: exactly numpy's mean and std
+    assert np.array_equal(one[0], seeds[0].mean(0)) and np.array_equal(one[1], seeds[0].std(0))
