@@ -8,6 +8,9 @@ iterations of :func:`hlmdp.solvers.stationary_power` and :func:`hlmdp.solvers.st
 (shift ``delta``, Eqn 4.11). The reference ``x*`` is the exact solution of ``x (I - P) = 0, sum x = 1``.
 The error is ``||x* - x_k||_2`` with every iterate normalised to sum 1.
 
+Per seed (:func:`run_seed`: seeds run on any backend and resume) each matrix's error curves;
+:func:`combine` pools them in seed order.
+
 Results: ``direct_error`` / ``inverse_error`` (mean over matrices, length ``n_iter + 1`` incl. iteration 0),
 ``*_sd`` (standard deviation), ``*_q10`` / ``*_q90`` (10 % / 90 % quantiles), and the mean modulus of
 the second eigenvalue (the power method's contraction rate).
@@ -38,22 +41,29 @@ def stationary_exact(P: np.ndarray) -> np.ndarray:
     return np.linalg.solve(A, b)[..., 0]
 
 
-def run(config: dict, seeds: list[int], *, quiet: bool) -> dict:
+def run_seed(config: dict, seed: int, *, quiet: bool) -> dict:
+    """One seed's matrices: ``direct`` / ``inverse`` errors ``(n_matrices, n_iter + 1)`` and ``lam2``."""
     n_iter, size, delta = int(config["n_iter"]), int(config["size"]), float(config["delta"])
-    direct, inverse, lam2 = [], [], []
-    for seed in seeds:
-        rng = np.random.default_rng(seed)
-        P = random_row_stochastic(int(config["n_matrices"]), size, rng)
-        x_star = stationary_exact(P)
-        x0 = rng.random((P.shape[0], size))
-        for i in progress(range(P.shape[0]), desc=f"fig4_3 seed {seed}", quiet=quiet):
-            d = stationary_power(P[i], x0[i], n_iter)
-            v = stationary_inverse_power(P[i], x0[i], n_iter, delta=delta)
-            direct.append(np.linalg.norm(d - x_star[i], axis=1))
-            inverse.append(np.linalg.norm(v - x_star[i], axis=1))
-        ev = np.sort(np.abs(np.linalg.eigvals(P)), axis=1)
-        lam2.extend(ev[:, -2])
-    direct, inverse = np.array(direct), np.array(inverse)
+    rng = np.random.default_rng(seed)
+    P = random_row_stochastic(int(config["n_matrices"]), size, rng)
+    x_star = stationary_exact(P)
+    x0 = rng.random((P.shape[0], size))
+    direct, inverse = [], []
+    for i in progress(range(P.shape[0]), desc=f"fig4_3 seed {seed}", quiet=quiet):
+        d = stationary_power(P[i], x0[i], n_iter)
+        v = stationary_inverse_power(P[i], x0[i], n_iter, delta=delta)
+        direct.append(np.linalg.norm(d - x_star[i], axis=1))
+        inverse.append(np.linalg.norm(v - x_star[i], axis=1))
+    ev = np.sort(np.abs(np.linalg.eigvals(P)), axis=1)
+    return {"direct": np.array(direct), "inverse": np.array(inverse), "lam2": ev[:, -2]}
+
+
+def combine(config: dict, per_seed: list[dict]) -> dict:
+    """Pool the seeds' matrices (in seed order) into mean, sd and 10/90 % quantiles per iteration."""
+    n_iter = int(config["n_iter"])
+    direct = np.concatenate([np.asarray(r["direct"], dtype=float) for r in per_seed])
+    inverse = np.concatenate([np.asarray(r["inverse"], dtype=float) for r in per_seed])
+    lam2 = np.concatenate([np.asarray(r["lam2"], dtype=float) for r in per_seed])
     out = {"iterations": np.arange(n_iter + 1), "second_eigenvalue_mean": float(np.mean(lam2))}
     for name, err in (("direct", direct), ("inverse", inverse)):
         out[f"{name}_error"] = err.mean(axis=0)
@@ -97,7 +107,8 @@ EXPERIMENT = Experiment(
     id="fig4_3",
     title="Inverse power iteration converges in ~1 step; power iteration geometrically",
     thesis="Fig 4.3 (Sec. 4.4)",
-    run=run,
+    run_seed=run_seed,
+    combine=combine,
     plot=plot,
     config={"seeds": 1, "n_matrices": 1000, "size": 50, "n_iter": 20, "delta": 1.0 - 1e-6},
     quick={"n_matrices": 50},

@@ -21,7 +21,7 @@ def experiments():
 
 
 def test_sweep_shaped_experiments_have_the_per_seed_form(experiments):
-    for exp_id in ("fig3_3", "fig3_4", "gym_comparison"):
+    for exp_id in ("fig3_3", "fig3_4", "fig4_3", "gym_comparison"):
         e = experiments[exp_id]
         assert e.run is None and e.run_seed is not None and e.combine is not None, exp_id
 
