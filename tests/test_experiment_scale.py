@@ -88,3 +88,16 @@ def test_fig3_3_pooled_statistics_equal_those_of_all_runs(experiments):
     np.testing.assert_allclose(err, allx[:, :4].mean(0), rtol=1e-14)
     one = fig3_3._pool([stats(seeds[0])])  # one seed: exactly numpy's mean and std
     assert np.array_equal(one[0], seeds[0].mean(0)) and np.array_equal(one[1], seeds[0].std(0))
+
+
+@pytest.mark.parametrize("backend", ["ray", "dask"])
+def test_per_seed_experiment_on_a_local_cluster_equals_serial(experiments, tmp_path, backend):
+    pytest.importorskip(
+        "ray" if backend == "ray" else "dask.distributed", reason=f"{backend} extra not installed"
+    )
+    e = experiments["fig3_4"]
+    run_experiment(e, tmp_path / "a", quick=True, seeds=2)
+    run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=backend, workers=2)
+    ja = json.loads((tmp_path / "a" / "fig3_4.json").read_text())
+    jb = json.loads((tmp_path / "b" / "fig3_4.json").read_text())
+    assert ja["results"] == jb["results"]
