@@ -145,22 +145,49 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--train-episodes", type=int, default=1000, help="Q-learning training episodes per seed")
     p.add_argument("--json", default=None, help="write the result as JSON here")
     p.add_argument("--quiet", action="store_true", default=None)
+    p.add_argument(
+        "--backend",
+        default="serial",
+        choices=("serial", "process", "ray", "dask"),
+        help="where a MuJoCo LMDP policy's graph sampling runs (the graph is the same on every backend)",
+    )
+    p.add_argument("--workers", type=int, default=None, help="worker count for process/ray/dask sampling")
+    p.add_argument("--address", default=None, help="ray/dask cluster address (default: start a local one)")
 
 
-def _policy_factory(name: str, env_id: str, train_episodes: int) -> Callable[[Any], Any]:
+def _policy_factory(
+    name: str, env_id: str, train_episodes: int, sampling: dict | None = None
+) -> Callable[[Any], Any]:
+    """``sampling``: ``backend`` / ``workers`` / ``address`` for building a MuJoCo LMDP policy's graph."""
     from hlmdp import policies
 
     if name == "random":
         return lambda env, seed: policies.RandomPolicy(env.action_space)
     if name == "qlearning":
         return lambda env, seed: policies.QLearningPolicy.train(env, episodes=train_episodes, seed=seed)
-    # the env already holds the evaluation task (evaluate resets it with the options first)
-    return lambda env, seed: policies.LMDPPolicy.for_env(env, seed=seed)
+    if not sampling or sampling.get("backend", "serial") == "serial":
+        # the env already holds the evaluation task (evaluate resets it with the options first)
+        return lambda env, seed: policies.LMDPPolicy.for_env(env, seed=seed)
+
+    def lmdp(env, seed):
+        from hlmdp.envs.dm_control_env import DMControlEnv
+        from hlmdp.envs.mujoco_env import MuJoCoEnv
+
+        if isinstance(env.unwrapped, MuJoCoEnv | DMControlEnv):  # only these sample a graph
+            return policies.LMDPPolicy.for_env(env, seed=seed, graph_overrides=dict(sampling))
+        return policies.LMDPPolicy.for_env(env, seed=seed)
+
+    return lmdp
 
 
 def main(args: argparse.Namespace) -> int:
     try:
-        factory = _policy_factory(args.policy, args.env_id, args.train_episodes)
+        sampling = {
+            "backend": getattr(args, "backend", "serial"),
+            "workers": getattr(args, "workers", None),
+            "address": getattr(args, "address", None),
+        }
+        factory = _policy_factory(args.policy, args.env_id, args.train_episodes, sampling)
         result = evaluate(args.env_id, factory, episodes=args.episodes, seeds=args.seeds, quiet=args.quiet)
     except (ValueError, TypeError) as err:
         print(f"hlmdp evaluate: {err}", file=sys.stderr)

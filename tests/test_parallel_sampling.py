@@ -137,3 +137,18 @@ def test_demo_cli_samples_on_a_process_pool(tmp_path, monkeypatch):
     assert (cached.counts != ref.counts).nnz == 0
     for k in ref.samples:
         np.testing.assert_array_equal(cached.samples[k], ref.samples[k])
+
+
+def test_evaluate_cli_builds_the_policy_graph_on_a_process_pool(tmp_path, monkeypatch):
+    from hlmdp.cli import main as cli_main
+    from hlmdp.mujoco.discretise import discretise
+
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+    args = ["evaluate", "hlmdp/PointMassOpenMacro-v0", "--policy", "lmdp", "--episodes", "1", "--seeds", "2",
+            "--quiet", "--backend", "process", "--workers", "2"]  # fmt: skip
+    assert cli_main(args) == 0
+    g = discretise("point_mass_open", quiet=True)  # the policy's graph, from the cache the CLI wrote
+    assert g.from_cache and g.report["backend"] == "process" and g.report["workers"] == 2
+    # a grid env has no graph to sample: the flags are accepted and change nothing
+    assert cli_main(["evaluate", "hlmdp/FourRooms-v0", "--episodes", "1", "--seeds", "1", "--quiet",
+                     "--backend", "process"]) == 0  # fmt: skip
