@@ -6,8 +6,8 @@ Rows (``python -m benchmarks --only parallel``):
   ratio the machine allows at the moment (on an idle 2-core machine ~2).
 * ``sweep seeds/s (2 workers)``: ``run_experiment(fig3_4, backend="process", workers=2)`` -- the per-seed
   form of Fig 3.4 (z-learning runs per seed) as ``hlmdp experiment fig3_4 --backend process --workers 2``
-  runs it (pool start-up, per-seed JSON cells and the combine included, the plot left out) -- against the same with 1 worker (baseline).
-  The two runs must give the same results (checked; the note says so).
+  runs it (pool start-up, per-seed JSON cells and the combine included, the plot left out) -- against the
+  same with 1 worker (baseline). The two runs must give the same results (checked; the note says so).
 * ``graph sampling steps/s (2 workers)``: a cold ``point_mass_four_rooms`` graph (``build_graph(...,
   backend="process", workers=2)``, physics steps of the macro-steps per second of sampling wall time)
   against 1 worker; the graphs must be identical (checked).
@@ -69,8 +69,8 @@ def _sweep_rows(quick: bool) -> list[dict]:
             "unit": "seeds/s",
             "baseline": rates[1],
             "ratio": rates[2] / rates[1],
-            "note": f"fig3_4 per seed, {seeds} seeds x {overrides['runs']} runs, process backend vs 1 worker; "
-            f"same results: {same}; {cores[2]} (1 worker: {cores[1].split()[-1]}); {_load()}",
+            "note": f"fig3_4 per seed, {seeds} seeds x {overrides['runs']} runs, process backend vs "
+            f"1 worker; same results: {same}; {cores[2]} (1 worker: {cores[1].split()[-1]}); {_load()}",
         }
     ]
 
@@ -132,7 +132,7 @@ def _ceiling_rows(quick: bool) -> list[dict]:
             "unit": "tasks/s",
             "baseline": rates[1],
             "ratio": rates[2] / rates[1],
-            "note": f"8 pure-Python busy loops: the best ratio any process pool gets on this machine now; {_load()}",
+            "note": f"8 pure-Python busy loops: the best ratio any process pool gets here now; {_load()}",
         }
     ]
 

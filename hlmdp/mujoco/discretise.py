@@ -7,20 +7,22 @@ cells are Markov enough: the residual drift (how far the state still moves after
 continuing with zero control) is checked numerically on every build and reported in cell units.
 
 Passive dynamics: ``samples`` macro-steps per cell, each started at rest from a uniformly random point of the
-cell (kept ``margin`` away from blocked or outer faces), batched through ``mujoco.rollout``. The cells are
-split into chunks of ``Settings.chunk`` cells, each a pure work function of plain data (:func:`sample_chunk`:
-the XML string, the settings, the cell range and the chunk's own ``SeedSequence``) mapped with
-:func:`hlmdp.parallel.map` on any backend (serial, process, ray, dask), so the graph is the same, bit for bit,
-whatever the backend and worker count. ``P_II[c, c'] = count(c -> c') / samples`` (row-stochastic by construction); shadow
-boundaries are added as SPEC section 2 (:func:`hlmdp.domains._build.with_shadow_boundaries`), so the graph is
-an :class:`hlmdp.LMDP` with interior state ``i`` = the ``i``-th free cell in row-major grid order.
+cell (kept ``margin`` away from blocked or outer faces), batched through ``mujoco.rollout``.
+``P_II[c, c'] = count(c -> c') / samples`` (row-stochastic by construction); shadow boundaries are added as
+SPEC section 2 (:func:`hlmdp.domains._build.with_shadow_boundaries`), so the graph is an :class:`hlmdp.LMDP`
+with interior state ``i`` = the ``i``-th free cell in row-major grid order.
+
+The cells are split into chunks of ``Settings.chunk`` cells, each sampled by a pure work function of plain
+data (:func:`sample_chunk`: the XML string, the settings, the cell range and the chunk's own
+``SeedSequence``) mapped with :func:`hlmdp.parallel.map` on any backend (serial, process, ray, dask), so the
+graph is the same, bit for bit, whatever the backend and worker count.
 
 A landing whose cell is blocked (soft contacts let the mass sink into a wall band) is remapped to the nearest
 free cell and counted; landings beyond a limited joint's grid bounds are clipped to the edge cell and counted.
 
 Graphs and every sampled (start, control, landing) are cached as ``.npz`` under ``$HLMDP_CACHE`` (default
-``~/.cache/hlmdp``), keyed by a hash of the compiled model XML, the MuJoCo version, the RNG scheme and all settings; writes
-are atomic and a stale or corrupt file is rebuilt, never trusted.
+``~/.cache/hlmdp``), keyed by a hash of the compiled model XML, the MuJoCo version, the RNG scheme
+(:data:`RNG_SCHEME`) and all settings; writes are atomic and a stale or corrupt file is rebuilt, never trusted.
 """
 
 from __future__ import annotations
