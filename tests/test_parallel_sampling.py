@@ -152,3 +152,18 @@ def test_evaluate_cli_builds_the_policy_graph_on_a_process_pool(tmp_path, monkey
     # a grid env has no graph to sample: the flags are accepted and change nothing
     assert cli_main(["evaluate", "hlmdp/FourRooms-v0", "--episodes", "1", "--seeds", "1", "--quiet",
                      "--backend", "process"]) == 0  # fmt: skip
+
+
+def _build_cached(cache_root):
+    import os
+
+    os.environ["HLMDP_CACHE"] = cache_root
+    g = build_graph(TINY, tiny_settings(samples=8), name="tiny", quiet=True)
+    return g.from_cache, g.key
+
+
+def test_concurrent_builds_of_one_graph_sample_it_once(tmp_path):
+    """Two processes asking for the same uncached graph: one samples it, the other waits and loads it."""
+    got = parallel.map(_build_cached, [str(tmp_path)] * 2, backend="process", workers=2, quiet=True)
+    assert sorted(f for f, _ in got) == [False, True] and got[0][1] == got[1][1]
+    assert len(list((tmp_path / "mujoco").glob("tiny-*.npz"))) == 1

@@ -23,10 +23,13 @@ free cell and counted; landings beyond a limited joint's grid bounds are clipped
 Graphs and every sampled (start, control, landing) are cached as ``.npz`` under ``$HLMDP_CACHE`` (default
 ``~/.cache/hlmdp``), keyed by a hash of the compiled model XML, the MuJoCo version, the RNG scheme
 (:data:`RNG_SCHEME`) and all settings; writes are atomic and a stale or corrupt file is rebuilt, never trusted.
+A build holds an exclusive ``flock`` on ``<file>.lock``, so processes asking for the same graph at once (the
+seeds of an experiment on a process pool) sample it once: the others wait and load it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -649,6 +652,23 @@ def chunks(xml: str, settings: Settings, n: int, *, nthread: int | None = None) 
     ]
 
 
+@contextlib.contextmanager
+def _build_lock(path: Path):
+    """An exclusive ``flock`` on ``<path>.lock`` while a graph is loaded or built (POSIX; elsewhere none)."""
+    try:
+        import fcntl
+    except ImportError:  # no flock: concurrent builders each build (the atomic writes stay correct)
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def build_graph(
     xml: str,
     settings: Settings,
@@ -698,98 +718,101 @@ def build_graph(
     _check_model(model, settings)
     key = cache_key(xml, settings)
     path = cache_dir() / f"{name}-{key[:16]}.npz"
-    if cache and path.exists():
-        try:
-            g = _load(path, key, settings, xml, name)
-            g.report["load_s"] = time.perf_counter() - t0
-            return g
-        except Exception as err:  # corrupt or stale: rebuild, never trust it
-            warnings.warn(f"graph cache {path} is unusable ({err}); rebuilding", stacklevel=2)
+    # One builder per graph on this machine: a concurrent build of the same graph (e.g. seeds of an
+    # experiment on a process pool) waits for it and then loads the cached file.
+    with _build_lock(path) if cache else contextlib.nullcontext():
+        if cache and path.exists():
+            try:
+                g = _load(path, key, settings, xml, name)
+                g.report["load_s"] = time.perf_counter() - t0
+                return g
+            except Exception as err:  # corrupt or stale: rebuild, never trust it
+                warnings.warn(f"graph cache {path} is unusable ({err}); rebuilding", stacklevel=2)
 
-    _, grid, blocked, _, _ = _layout(xml, settings)
-    index = -np.ones(grid.n_all, dtype=np.int64)
-    index[~blocked] = np.arange(int((~blocked).sum()))
-    n = int((~blocked).sum())
-    if n == 0:
-        raise ValueError(f"{name}: every cell of the grid is blocked by walls")
-    M = settings.samples
+        _, grid, blocked, _, _ = _layout(xml, settings)
+        index = -np.ones(grid.n_all, dtype=np.int64)
+        index[~blocked] = np.arange(int((~blocked).sum()))
+        n = int((~blocked).sum())
+        if n == 0:
+            raise ValueError(f"{name}: every cell of the grid is blocked by walls")
+        M = settings.samples
 
-    work = chunks(xml, settings, n, nthread=nthread if backend == "serial" else None)
-    t_sample = time.perf_counter()
-    parts = parallel.map(
-        sample_chunk,
-        work,
-        backend=backend,
-        workers=workers,
-        address=address,
-        quiet=quiet,
-        desc=f"sampling {name}",
-    )
-    t_sampled = time.perf_counter() - t_sample
-    start = np.concatenate([p["start"] for p in parts])
-    ctrl = np.concatenate([p["ctrl"] for p in parts])
-    end = np.concatenate([p["end"] for p in parts])
-    drift = np.concatenate([p["drift"] for p in parts])
-    sample_steps = sum(p["steps"] for p in parts)
-    cell = np.repeat(np.arange(n), M)
-
-    nxt, in_wall, outside = _locate(grid, index, end)
-    counts = sp.csr_matrix((np.ones(n * M), (cell, nxt)), shape=(n, n))
-    counts.sum_duplicates()
-    order = np.lexsort((nxt, cell))
-    samples = {
-        "cell": cell[order].astype(np.int32),
-        "next": nxt[order].astype(np.int32),
-        "start": start[order],
-        "end": end[order],
-        "ctrl": ctrl[order],
-    }
-    P_diag = counts.diagonal() / M
-    offdiag = counts - sp.diags(counts.diagonal())
-    offdiag.eliminate_zeros()
-    incoming = np.asarray((offdiag > 0).sum(axis=0)).ravel()
-    succ = np.diff(counts.indptr)
-    drift_max = float(drift.max())
-    if drift_max > DRIFT_TOL:
-        warnings.warn(
-            f"{name}: the state still drifts {drift_max:.3g} cells after the brake (> {DRIFT_TOL}); "
-            f"increase brake (now {settings.brake} steps)",
-            DriftWarning,
-            stacklevel=2,
+        work = chunks(xml, settings, n, nthread=nthread if backend == "serial" else None)
+        t_sample = time.perf_counter()
+        parts = parallel.map(
+            sample_chunk,
+            work,
+            backend=backend,
+            workers=workers,
+            address=address,
+            quiet=quiet,
+            desc=f"sampling {name}",
         )
-    report = {
-        "cells": n,
-        "grid_cells": grid.n_all,
-        "blocked_cells": int(blocked.sum()),
-        "samples_per_cell": M,
-        "unreached": int((incoming == 0).sum()),
-        "unreached_cells": np.flatnonzero(incoming == 0)[:50].tolist(),
-        "landings_in_walls": int(in_wall.sum()),
-        "landings_outside": int(outside.sum()),
-        "successors_mean": float(succ.mean()),
-        "successors_max": int(succ.max()),
-        "self_loop_share": float(P_diag.mean()),
-        "drift_max_cells": drift_max,
-        "drift_p99_cells": float(np.percentile(drift, 99)),
-        "drift_samples": len(drift),
-        "physics_steps": int(sample_steps),
-        "sampling_s": t_sampled,
-        "steps_per_s": sample_steps / max(t_sampled, 1e-9),
-        "chunks": len(work),
-        "backend": backend,
-        "workers": workers,
-        "nthread": (mujoco_threads() if nthread is None else int(nthread)) if backend == "serial" else 1,
-        "mujoco": mujoco.__version__,
-    }
-    lm = _lmdp(counts, settings, grid, index, name)
-    report["build_s"] = time.perf_counter() - t0
-    g = CellGraph(
-        lmdp=lm, settings=settings, index=index, counts=counts, samples=samples, report=report,
-        key=key, xml=xml, name=name,
-    )  # fmt: skip
-    if cache:
-        _save(path, g)
-    return g
+        t_sampled = time.perf_counter() - t_sample
+        start = np.concatenate([p["start"] for p in parts])
+        ctrl = np.concatenate([p["ctrl"] for p in parts])
+        end = np.concatenate([p["end"] for p in parts])
+        drift = np.concatenate([p["drift"] for p in parts])
+        sample_steps = sum(p["steps"] for p in parts)
+        cell = np.repeat(np.arange(n), M)
+
+        nxt, in_wall, outside = _locate(grid, index, end)
+        counts = sp.csr_matrix((np.ones(n * M), (cell, nxt)), shape=(n, n))
+        counts.sum_duplicates()
+        order = np.lexsort((nxt, cell))
+        samples = {
+            "cell": cell[order].astype(np.int32),
+            "next": nxt[order].astype(np.int32),
+            "start": start[order],
+            "end": end[order],
+            "ctrl": ctrl[order],
+        }
+        P_diag = counts.diagonal() / M
+        offdiag = counts - sp.diags(counts.diagonal())
+        offdiag.eliminate_zeros()
+        incoming = np.asarray((offdiag > 0).sum(axis=0)).ravel()
+        succ = np.diff(counts.indptr)
+        drift_max = float(drift.max())
+        if drift_max > DRIFT_TOL:
+            warnings.warn(
+                f"{name}: the state still drifts {drift_max:.3g} cells after the brake (> {DRIFT_TOL}); "
+                f"increase brake (now {settings.brake} steps)",
+                DriftWarning,
+                stacklevel=2,
+            )
+        report = {
+            "cells": n,
+            "grid_cells": grid.n_all,
+            "blocked_cells": int(blocked.sum()),
+            "samples_per_cell": M,
+            "unreached": int((incoming == 0).sum()),
+            "unreached_cells": np.flatnonzero(incoming == 0)[:50].tolist(),
+            "landings_in_walls": int(in_wall.sum()),
+            "landings_outside": int(outside.sum()),
+            "successors_mean": float(succ.mean()),
+            "successors_max": int(succ.max()),
+            "self_loop_share": float(P_diag.mean()),
+            "drift_max_cells": drift_max,
+            "drift_p99_cells": float(np.percentile(drift, 99)),
+            "drift_samples": len(drift),
+            "physics_steps": int(sample_steps),
+            "sampling_s": t_sampled,
+            "steps_per_s": sample_steps / max(t_sampled, 1e-9),
+            "chunks": len(work),
+            "backend": backend,
+            "workers": workers,
+            "nthread": (mujoco_threads() if nthread is None else int(nthread)) if backend == "serial" else 1,
+            "mujoco": mujoco.__version__,
+        }
+        lm = _lmdp(counts, settings, grid, index, name)
+        report["build_s"] = time.perf_counter() - t0
+        g = CellGraph(
+            lmdp=lm, settings=settings, index=index, counts=counts, samples=samples, report=report,
+            key=key, xml=xml, name=name,
+        )  # fmt: skip
+        if cache:
+            _save(path, g)
+        return g
 
 
 def discretise(
