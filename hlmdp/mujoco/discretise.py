@@ -33,6 +33,7 @@ import contextlib
 import dataclasses
 import functools
 import hashlib
+import io
 import json
 import os
 import time
@@ -455,7 +456,8 @@ def _save(path: Path, g: CellGraph) -> None:
 
 def _load(path: Path, key: str, settings: Settings, xml: str, name: str) -> CellGraph:
     """Load and validate a cached graph; any inconsistency raises ``ValueError``."""
-    with np.load(path, allow_pickle=False) as f:
+    # Read the bytes first: np.load on a corrupt file can leave its handle open when it raises.
+    with np.load(io.BytesIO(path.read_bytes()), allow_pickle=False) as f:
         if int(f["format"]) != FORMAT_VERSION or str(f["key"]) != key:
             raise ValueError("stale cache (format or key differs)")
         if json.loads(str(f["settings"])) != json.loads(json.dumps(settings.as_dict())):
