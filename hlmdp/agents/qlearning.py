@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from hlmdp.agents.zlearning import Curves, draw, learning_rate, padded_rows
+from hlmdp.agents.zlearning import Curves, check_schedule, draw, learning_rate, padded_rows
 from hlmdp.mdp import ActionMDP
 from hlmdp.utils import as_generator, progress
 
@@ -59,16 +59,11 @@ class QLearning:
     ) -> None:
         if not isinstance(mdp, ActionMDP):
             raise TypeError(f"mdp must be an hlmdp.mdp.ActionMDP, got {type(mdp).__name__}")
-        if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
-            raise ValueError(f"runs must be a positive int, got {runs!r}")
+        check_schedule(runs, alpha0, decay)
         if not (np.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
         if not (np.isfinite(gamma) and 0.0 < gamma <= 1.0):
             raise ValueError(f"gamma must be in (0, 1], got {gamma}")
-        if not (np.isfinite(alpha0) and 0.0 < alpha0 <= 1.0):
-            raise ValueError(f"alpha0 must be in (0, 1], got {alpha0}")
-        if not (np.isfinite(decay) and decay >= 0.0):
-            raise ValueError(f"decay must be >= 0, got {decay}")
         self.mdp = mdp
         self.runs = int(runs)
         self.rng = as_generator(seed)

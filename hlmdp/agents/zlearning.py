@@ -33,9 +33,19 @@ import scipy.sparse as sp
 from hlmdp.lmdp import LMDP
 from hlmdp.utils import as_generator
 
-__all__ = ["Curves", "ZLearning", "learning_rate", "padded_rows", "update_target"]
+__all__ = ["Curves", "ZLearning", "check_schedule", "learning_rate", "padded_rows", "update_target"]
 
 SAMPLING = ("controlled", "passive")
+
+
+def check_schedule(runs: Any, alpha0: float, decay: float) -> None:
+    """Shared argument checks of the batched learners: ``runs >= 1``, ``alpha0`` in (0, 1], ``decay >= 0``."""
+    if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
+        raise ValueError(f"runs must be a positive int, got {runs!r}")
+    if not (np.isfinite(alpha0) and 0.0 < alpha0 <= 1.0):
+        raise ValueError(f"alpha0 must be in (0, 1], got {alpha0}")
+    if not (np.isfinite(decay) and decay >= 0.0):
+        raise ValueError(f"decay must be >= 0, got {decay}")
 
 
 def learning_rate(epoch: Any, alpha0: float = 1.0, decay: float = 0.05) -> Any:
@@ -222,16 +232,11 @@ class ZLearning:
     ) -> None:
         if not isinstance(lm, LMDP):
             raise TypeError(f"lm must be an hlmdp.LMDP, got {type(lm).__name__}")
-        if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
-            raise ValueError(f"runs must be a positive int, got {runs!r}")
+        check_schedule(runs, alpha0, decay)
         if sampling not in SAMPLING:
             raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
         if not isinstance(weighted, bool | np.bool_):
             raise TypeError(f"weighted must be a bool, got {type(weighted).__name__}")
-        if not (np.isfinite(alpha0) and 0.0 < alpha0 <= 1.0):
-            raise ValueError(f"alpha0 must be in (0, 1], got {alpha0}")
-        if not (np.isfinite(decay) and decay >= 0.0):
-            raise ValueError(f"decay must be >= 0, got {decay}")
         self.lm = lm
         self.runs = int(runs)
         self.rng = as_generator(seed)
