@@ -29,7 +29,7 @@ import numpy as np
 
 from hlmdp.utils import progress, write_json
 
-__all__ = ["add_arguments", "evaluate", "main"]
+__all__ = ["add_arguments", "evaluate", "evaluate_vec", "main"]
 
 METRICS = ("success", "return", "steps")
 
@@ -128,6 +128,80 @@ def evaluate(
             "per_episode": v,
         }
     return out
+
+
+def evaluate_vec(
+    env_id: str,
+    policy: Any,
+    *,
+    episodes: int = 100,
+    num_envs: int = 8,
+    seed: int = 0,
+    options: dict | None = None,
+    env_kwargs: dict | None = None,
+    vectorization_mode: str = "sync",
+    quiet: bool | None = None,
+) -> dict:
+    """Evaluate a batch-acting policy in ``gymnasium.make_vec(env_id, num_envs)``.
+
+    Where it pays: a policy whose ``act_batch(obs) -> actions`` is vectorised (the grid
+    :class:`~hlmdp.policies.LMDPPolicy`, :class:`~hlmdp.policies.QLearningPolicy`, ``RandomPolicy``)
+    chooses for all sub-envs in one numpy call; ``vectorization_mode="async"`` also steps expensive envs in
+    worker processes. Sub-envs are seeded ``seed, seed + 1, ...`` at the first reset and autoreset after each
+    episode (gymnasium's next-step autoreset), so the numbers are deterministic for a seed but differ from
+    :func:`evaluate`'s per-episode seeding. The task (``options``) is set at the first reset and kept.
+
+    Returns ``success``, ``return``, ``steps`` each with ``mean``, ``sd`` and ``per_episode`` (the first
+    ``episodes`` to finish, in order of finishing), and ``episodes``, ``num_envs``, ``seed``.
+    """
+    import gymnasium as gym
+
+    import hlmdp.envs  # noqa: F401 - registers the hlmdp/... ids
+
+    if not hasattr(policy, "act_batch"):
+        raise TypeError(
+            f"{type(policy).__name__} has no act_batch(obs); use evaluate() for per-step policies"
+        )
+    for name, v in (("episodes", episodes), ("num_envs", num_envs)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name} must be a positive int, got {v!r}")
+    envs = gym.make_vec(
+        env_id, num_envs=num_envs, vectorization_mode=vectorization_mode, **(env_kwargs or {})
+    )
+    try:
+        if hasattr(policy, "reset"):
+            policy.reset(seed=seed)
+        obs, _ = envs.reset(seed=[seed + i for i in range(num_envs)], options=options)
+        ret, steps = np.zeros(num_envs), np.zeros(num_envs, dtype=np.int64)
+        restarting = np.zeros(num_envs, dtype=bool)  # this step only resets (next-step autoreset)
+        out = {m: [] for m in METRICS}
+        bar = progress(total=episodes, desc="evaluate (vector)", quiet=quiet)
+        while len(out["steps"]) < episodes:
+            obs, reward, terminated, truncated, info = envs.step(policy.act_batch(obs))
+            live = ~restarting
+            ret[live] += reward[live]
+            steps[live] += 1
+            done = live & (terminated | truncated)
+            success = np.asarray(info.get("success", terminated), dtype=bool)
+            for i in np.flatnonzero(done):
+                out["success"].append(float(success[i]))
+                out["return"].append(float(ret[i]))
+                out["steps"].append(int(steps[i]))
+                bar.update(1)
+            ret[done], steps[done] = 0.0, 0
+            restarting = done
+        bar.close()
+    finally:
+        envs.close()
+    result: dict[str, Any] = {"episodes": episodes, "num_envs": num_envs, "seed": seed}
+    for m in METRICS:
+        v = np.array(out[m][:episodes], dtype=np.float64)
+        result[m] = {
+            "mean": float(v.mean()),
+            "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+            "per_episode": v,
+        }
+    return result
 
 
 def _is_factory(policy: Any) -> bool:

@@ -29,6 +29,14 @@ def _state(obs: Any, n: int) -> int:
     return s
 
 
+def _states(obs: Any, n: int) -> np.ndarray:
+    s = np.asarray(obs).astype(np.int64).ravel()
+    if s.size and (s.min() < 0 or s.max() >= n):
+        bad = int(s[(s < 0) | (s >= n)][0])
+        raise ValueError(f"observation {bad} is not a state of this policy (states 0..{n - 1})")
+    return s
+
+
 class RandomPolicy:
     """Uniformly random actions from ``action_space`` (seeded through :meth:`reset`)."""
 
@@ -41,6 +49,10 @@ class RandomPolicy:
 
     def act(self, obs: Any) -> Any:
         return self.action_space.sample()
+
+    def act_batch(self, obs: Any) -> np.ndarray:
+        """One action per row of ``obs`` (for vector envs)."""
+        return np.array([self.action_space.sample() for _ in range(len(obs))])
 
 
 class QLearningPolicy:
@@ -81,6 +93,14 @@ class QLearningPolicy:
         q = np.where(self.counts[s] > 0, self.Q[s], -np.inf) if self.counts[s].any() else self.Q[s]
         best = np.flatnonzero(q == q.max())
         return int(best[self.rng.integers(best.size)])
+
+    def act_batch(self, obs: Any) -> np.ndarray:
+        """:meth:`act` for a batch of states (ties broken uniformly at random)."""
+        s = _states(obs, self.Q.shape[0])
+        tried = self.counts[s] > 0
+        q = np.where(tried | ~tried.any(axis=1, keepdims=True), self.Q[s], -np.inf)
+        key = np.where(q == q.max(axis=1, keepdims=True), self.rng.random(q.shape), -1.0)
+        return np.argmax(key, axis=1)
 
     @classmethod
     def train(
@@ -196,6 +216,12 @@ class LMDPPolicy:
     def act(self, obs: Any) -> int:
         c = self._cdf[_state(obs, self._cdf.shape[0])]
         return int(min(np.searchsorted(c, self.rng.random() * c[-1], side="right"), c.size - 1))
+
+    def act_batch(self, obs: Any) -> np.ndarray:
+        """:meth:`act` for a batch of states: one inverse-CDF draw per row, vectorised."""
+        c = self._cdf[_states(obs, self._cdf.shape[0])]
+        u = self.rng.random(len(c))[:, None] * c[:, -1:]
+        return np.minimum(np.sum(c <= u, axis=1), c.shape[1] - 1)
 
     @classmethod
     def for_env(

@@ -124,3 +124,34 @@ def test_policy_and_harness_validation():
     q = QLearningPolicy.train(env, episodes=2, seed=0)
     with pytest.raises(ValueError, match="observation 500 is not a state"):
         q.act(500)
+
+
+def test_evaluate_vec_matches_prediction_and_is_deterministic():
+    import hlmdp  # noqa: F401
+    from hlmdp.evaluate import evaluate_vec
+    from hlmdp.policies import LMDPPolicy
+
+    opts = {"goals": [(0, 0)]}
+    pol = LMDPPolicy.for_env("hlmdp/FourRooms-v0", options=opts)
+    _, e_steps = pol.predicted_success(100)
+    a = evaluate_vec("hlmdp/FourRooms-v0", pol, episodes=400, num_envs=8, seed=3, options=opts, quiet=True)
+    b = evaluate_vec("hlmdp/FourRooms-v0", pol, episodes=400, num_envs=8, seed=3, options=opts, quiet=True)
+    assert a["steps"]["per_episode"].tolist() == b["steps"]["per_episode"].tolist()
+    assert a["success"]["mean"] == 1.0
+    assert abs(a["steps"]["mean"] - e_steps) < 4 * a["steps"]["sd"] / np.sqrt(400)
+    with pytest.raises(TypeError, match="has no act_batch"):
+        evaluate_vec("hlmdp/FourRooms-v0", object())
+    with pytest.raises(ValueError, match="num_envs must be a positive int"):
+        evaluate_vec("hlmdp/FourRooms-v0", pol, num_envs=0)
+
+
+def test_act_batch_agrees_with_act():
+    env = Line()
+    q = QLearningPolicy.train(env, episodes=50, seed=0)
+    states = np.arange(env.observation_space.n)
+    greedy = {int(s): {q.act(s) for _ in range(20)} for s in states}
+    batch = q.act_batch(np.repeat(states, 20)).reshape(len(states), 20)
+    for s in states:
+        assert set(batch[s].tolist()) == greedy[int(s)]
+    with pytest.raises(ValueError, match="observation 99 is not a state"):
+        q.act_batch([0, 99])
