@@ -162,6 +162,17 @@ def _map_dask(fn, items, workers, address, done) -> None:
             cluster.close()
 
 
+def _finished(path: Path, config: dict) -> Any:
+    """The stored result of a finished cell with this config, else None."""
+    if not path.exists():
+        return None
+    try:
+        stored = json.loads(path.read_text())
+        return stored["result"] if stored["config"] == _roundtrip(config) else None
+    except (json.JSONDecodeError, KeyError, TypeError):
+        return None
+
+
 def _roundtrip(obj: Any) -> Any:
     from hlmdp.utils import to_jsonable
 
@@ -198,16 +209,11 @@ def sweep(
     results: dict[str, Any] = {}
     todo = []
     for name in cells:
-        path = out / f"{name}.json"
-        if path.exists():
-            try:
-                stored = json.loads(path.read_text())
-                if stored["config"] == _roundtrip(cells[name]):  # a changed config is a new cell
-                    results[name] = stored["result"]
-                    continue
-            except (json.JSONDecodeError, KeyError, TypeError):
-                pass  # unreadable: run it again
-        todo.append(name)
+        stored = _finished(out / f"{name}.json", cells[name])
+        if stored is None:  # missing, unreadable or for another config: run it (again)
+            todo.append(name)
+        else:
+            results[name] = stored
 
     def save(i: int, r: Any) -> None:
         name = todo[i]
