@@ -1,0 +1,331 @@
+"""The whole stack on MuJoCo reacher graphs (issue 5 item 5): flat z-learning vs the online MLMDP vs a deep
+hierarchy, on the sampled reacher2 graph (24^2 cells) and a reacher3 graph of 16^3 cells.
+
+Graphs come from :func:`hlmdp.mujoco.discretise.discretise` (disk-cached). Tasks are reacher targets: a
+:class:`hlmdp.mujoco.scenes.TargetRegion` per ``targets`` entry ``(x, y, radius)``; its goal cells are the joint
+cells whose fingertip can lie in the disc (decided on cell corners, :meth:`CellGraph.region_cells`), one task
+with many primitive goal states (Sec. 6.2). Planning and learning happen on the graph LMDP exactly as the
+thesis' agents do on grid LMDPs, with the protocol of ``fig4_2``: the tasks are presented one after another,
+``epochs`` epochs each, episodes start uniformly over interior states and last at most ``max_steps`` steps,
+the learning rate follows Eqn A.5, and the R = ``len(seeds)`` runs are batched in one agent with stream
+``SeedSequence(seeds)``.
+
+Agents per graph: ``flat`` (:class:`hlmdp.agents.ZLearning`); ``k{k}`` the online MLMDP (Alg. 2) with an NMF
+library of ``k`` subtasks (SPEC-default options: narrative weighting, plain fit, entered read, passive
+consult); ``L{sizes}`` a deep hierarchy (``"heuristic"`` = the ``k^k = N`` sizes, or a hand-chosen list);
+each library agent also under the ``geometric`` weighting variant (suffix ``_geometric``). Libraries that
+are a prefix of a deeper hierarchy reuse its layers (one NMF per base library).
+
+Decisions where the brief is silent: ``library_steps`` is the exact expected episode length of the library
+estimate under the *true* ``q_B`` (no learning) and ``optimal_steps`` that of the exact solve (both by
+:func:`hlmdp.agents.online.expected_episode_steps`); the NMF subtasks drawn are those of the ``subtask_k``
+library the agents use (SPEC section 4 NMF settings), each reacher2 cell labelled by ``argmax_j D[s, j]``.
+``execute`` runs the final controller of the flat agent and of one library agent (run 0, last task) back
+in the simulator with :func:`hlmdp.mujoco.execute.execute`, against the exact solve and random controls.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hlmdp.agents import ZLearning
+from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate, run_sequence
+from hlmdp.experiment import Experiment
+from hlmdp.hierarchy import Hierarchy, heuristic_sizes
+
+
+def _name(sizes) -> str:
+    return f"k{sizes[0]}" if len(sizes) == 1 else "L" + "-".join(map(str, sizes))
+
+
+def summarise(steps, success, epochs: int, seconds: float) -> dict:
+    """Mean steps (all epochs and runs), sd over runs of each run's mean, first/last 30 epochs per task."""
+    steps = np.asarray(steps, dtype=np.float64)
+    R = steps.shape[0]
+    per_task = steps.reshape(R, -1, epochs)
+    m = min(30, epochs)
+    return {
+        "mean_steps": float(steps.mean()),
+        "sd": float(steps.mean(axis=1).std(ddof=1)) if R > 1 else 0.0,
+        "first30": float(per_task[:, :, :m].mean()),
+        "last30": float(per_task[:, :, -m:].mean()),
+        "success": float(np.mean(success)),
+        "curve": steps.mean(axis=0),
+        "seconds": seconds,
+    }
+
+
+def regions(targets):
+    from hlmdp.mujoco.scenes import TargetRegion
+
+    return [
+        TargetRegion((float(x), float(y)), float(r), label=f"target at ({x:g}, {y:g}), r {r:g}")
+        for x, y, r in targets
+    ]
+
+
+def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
+    """One :class:`Hierarchy` per layer-size list (``"heuristic"`` resolved); prefixes share layers.
+
+    Returns ``({tuple(sizes): Hierarchy}, {name: build seconds})``; the deepest lists are built first so that
+    a shallower list that is their prefix costs nothing.
+    """
+    from hlmdp.utils import progress
+
+    resolved = [heuristic_sizes(lm.n_interior) if s == "heuristic" else [int(k) for k in s] for s in specs]
+    out, secs = {}, {}
+    for sizes in progress(
+        sorted(resolved, key=len, reverse=True), total=len(resolved), desc="NMF", quiet=quiet
+    ):
+        t = tuple(sizes)
+        if t in out:
+            continue
+        parent = next((h for s, h in out.items() if s[: len(t)] == t), None)
+        if parent is not None:
+            out[t] = Hierarchy(parent.layers[: len(t) + 1], parent.libraries[: len(t)])
+            secs[_name(sizes)] = 0.0
+            continue
+        t0 = time.perf_counter()
+        out[t] = Hierarchy.build(lm, sizes)
+        secs[_name(sizes)] = time.perf_counter() - t0
+    return out, secs
+
+
+def run_graph(gcfg: dict, cfg: dict, seeds: list[int], *, quiet: bool) -> tuple[dict, object, dict]:
+    """All agents on one scene's graph; returns (results, graph, {name: agent of the last task})."""
+    from hlmdp.mujoco.discretise import discretise
+
+    t0 = time.perf_counter()
+    graph = discretise(gcfg["scene"], quiet=quiet, **gcfg.get("overrides", {}))
+    load_s = time.perf_counter() - t0
+    lm = graph.lmdp
+    regs = regions(cfg["targets"])
+    goal_cells = [graph.region_cells(r) for r in regs]
+    tasks = [lm.goal(c) for c in goal_cells]
+    hier, nmf_s = build_hierarchies(lm, [[k] for k in gcfg["ks"]] + [gcfg["deep"]], quiet=quiet)
+    ss = np.random.SeedSequence(seeds)
+    R, E, T = len(seeds), cfg["epochs"], cfg["max_steps"]
+    agents, final, library_steps = {}, {}, {}
+    t = time.perf_counter()
+    flat = ZLearning(lm, R, seed=ss)
+    c = run_sequence(flat, tasks, E, T, quiet=quiet, desc=f"{gcfg['scene']} flat")
+    agents["flat"] = summarise(c.steps, c.success, E, time.perf_counter() - t)
+    final["flat"] = flat
+    order = [(int(k),) for k in gcfg["ks"]]
+    deep = heuristic_sizes(lm.n_interior) if gcfg["deep"] == "heuristic" else gcfg["deep"]
+    order.append(tuple(deep))
+    for sizes in dict.fromkeys(order):
+        h = hier[sizes]
+        base = _name(sizes)
+        library_steps[base] = [
+            expected_episode_steps(lm, library_estimate(lm, h.libraries[0], q), q, T)["mean_steps"]
+            for q in tasks
+        ]
+        for weighting in cfg["weightings"]:
+            name = base if weighting == "narrative" else f"{base}_{weighting}"
+            t = time.perf_counter()
+            agent = OnlineMLMDP(lm, R, h, seed=ss, weighting=weighting)
+            c = run_sequence(agent, tasks, E, T, quiet=quiet, desc=f"{gcfg['scene']} {name}")
+            agents[name] = summarise(c.steps, c.success, E, time.perf_counter() - t) | {"sizes": list(sizes)}
+            final[name] = agent
+    optimal = [expected_episode_steps(lm, lm.solve(q), q, T)["mean_steps"] for q in tasks]
+    passive = [expected_episode_steps(lm, np.ones(lm.n_states), q, T)["mean_steps"] for q in tasks]
+    res = {
+        "scene": gcfg["scene"],
+        "cells": int(graph.n),
+        "n_boundary": int(lm.n_boundary),
+        "grid": list(graph.settings.cells),
+        "samples_per_cell": int(graph.settings.samples),
+        "graph_s": load_s,
+        "graph_build_s": graph.report.get("build_s"),
+        "from_cache": bool(graph.from_cache),
+        "successors_mean": graph.report.get("successors_mean"),
+        "self_loop_share": graph.report.get("self_loop_share"),
+        "goal_cells": [len(g) for g in goal_cells],
+        "library_sizes": {_name(s): [int(lib.k) for lib in hier[s].libraries] for s in dict.fromkeys(order)},
+        "nmf_s": nmf_s,
+        "agents": agents,
+        "library_steps": library_steps,
+        "optimal_steps": optimal,
+        "passive_steps": passive,
+    }
+    if gcfg.get("subtask_k"):
+        D = hier[(int(gcfg["subtask_k"]),)].libraries[0].D
+        res["subtasks"] = {
+            "k": int(gcfg["subtask_k"]),
+            "labels": D.argmax(axis=1),
+            "cells_per_subtask": np.bincount(D.argmax(axis=1), minlength=D.shape[1]),
+        }
+    return res, graph, final
+
+
+def execute_final(graph, final: dict, cfg: dict, seed: int) -> dict:
+    """Run the last task's final controllers (run 0) in the simulator; exact solve and random as references."""
+    from hlmdp.mujoco.execute import execute, random_starts
+
+    ex = cfg["execute"]
+    region = regions(cfg["targets"])[-1]
+    lm = graph.lmdp
+    q = lm.goal(graph.region_cells(region))
+    zs = {"exact": lm.solve(q)}
+    for name in ex["agents"]:
+        a = final[name]
+        zs[name] = a.effective_z(np.arange(1))[0] if isinstance(a, OnlineMLMDP) else a.z[0].copy()
+    ss = np.random.SeedSequence(seed)
+    s_start, *s_ex = ss.spawn(len(zs) + 2)
+    starts = random_starts(graph, ex["episodes"], exclude=region, seed=np.random.default_rng(s_start))
+    out = {"executor": ex["executor"], "episodes": ex["episodes"], "task": region.label}
+    kw = dict(K=ex["K"], max_steps=ex["max_steps"], quiet=True)
+    for i, (name, z) in enumerate(zs.items()):
+        t = time.perf_counter()
+        ep = execute(graph, z, region, starts, ex["executor"], seed=np.random.default_rng(s_ex[i]), **kw)
+        out[name] = ep.metrics() | {"seconds_wall": time.perf_counter() - t}
+    t = time.perf_counter()
+    ep = execute(graph, None, region, starts, "random", seed=np.random.default_rng(s_ex[-1]), **kw)
+    out["random"] = ep.metrics() | {"seconds_wall": time.perf_counter() - t}
+    return out
+
+
+def run(config, seeds, *, quiet):
+    t_all = time.perf_counter()
+    out = {"graphs": {}}
+    for key, gcfg in config["graphs"].items():
+        res, graph, final = run_graph(gcfg, config, seeds, quiet=quiet)
+        if config.get("execute") and key == config["execute"]["graph"]:
+            res["execute"] = execute_final(graph, final, config, seeds[0])
+        out["graphs"][key] = res
+    out["targets"] = [list(map(float, t)) for t in config["targets"]]
+    out["total_s"] = time.perf_counter() - t_all
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ plot
+def _subtask_image(record: dict, key: str, which: str):
+    """The reacher2 subtask labels drawn by :mod:`hlmdp.mujoco.render` (workspace or joint space) as an image."""
+    import tempfile
+    from pathlib import Path
+
+    import matplotlib.image as mpimg
+
+    from hlmdp.mujoco.discretise import discretise
+    from hlmdp.mujoco.render import heatmap_png, workspace_png
+
+    g = record["config"]["graphs"][key]
+    graph = discretise(g["scene"], quiet=True, **g.get("overrides", {}))
+    sub = record["results"]["graphs"][key]["subtasks"]
+    labels = np.asarray(sub["labels"], dtype=np.float64)
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "sub.png"
+        title = f"{g['scene']}: {sub['k']} NMF subtasks (argmax D)"
+        if which == "workspace":
+            workspace_png(graph, labels, p, log=False, cmap="tab10", label="subtask", title=title,
+                          regions=regions(record["config"]["targets"]))  # fmt: skip
+        else:
+            heatmap_png(graph, labels, p, log=False, cmap="tab10", label="subtask", title=title,
+                        axes=("shoulder (rad)", "wrist (rad)"))  # fmt: skip
+        return mpimg.imread(p)
+
+
+def plot(record):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hlmdp.utils import smooth
+
+    res, cfg = record["results"], record["config"]
+    keys = list(res["graphs"])
+    sub_key = next((k for k in keys if "subtasks" in res["graphs"][k]), None)
+    ncol = len(keys) + (2 if sub_key else 0)
+    fig, axes = plt.subplots(1, ncol, figsize=(6 * ncol, 4.6), squeeze=False)
+    axes = axes[0]
+    for ax, key in zip(axes, keys, strict=False):
+        r = res["graphs"][key]
+        for name, a in r["agents"].items():
+            ls = "--" if name.endswith("_geometric") else "-"
+            ax.plot(smooth(np.asarray(a["curve"]), 10), ls, lw=1.1, label=f"{name} ({a['mean_steps']:.1f})")
+        ax.axhline(np.mean(r["optimal_steps"]), color="k", ls=":", lw=0.8, label="optimal")
+        for t in range(1, len(res["targets"])):
+            ax.axvline(t * cfg["epochs"], color="0.8", lw=0.8)
+        ax.set(xlabel="epoch", ylabel="steps per epoch", ylim=(0, cfg["max_steps"] + 2),
+               title=f"{key}: {r['cells']} cells, {len(res['targets'])} targets")  # fmt: skip
+        ax.legend(fontsize=7, ncol=2)
+    if sub_key:
+        for ax, which in zip(axes[len(keys) :], ("workspace", "joint"), strict=True):
+            ax.imshow(_subtask_image(record, sub_key, which))
+            ax.set_axis_off()
+    fig.tight_layout()
+    return fig
+
+
+TARGETS = [[0.1, 0.1, 0.05], [-0.15, -0.05, 0.05], [0.05, -0.15, 0.05], [-0.1, 0.12, 0.05]]
+CONFIG = {
+    "seeds": 10,
+    "targets": TARGETS,
+    "epochs": 150,
+    "max_steps": 100,
+    "weightings": ["narrative", "geometric"],  # narrative: SPEC default; geometric: the named variant
+    "graphs": {
+        # reacher2: the scene's own grid; deep = the k^k = N heuristic ([144, 36, 9, 2] at 576 cells)
+        "reacher2": {
+            "scene": "reacher2",
+            "overrides": {},
+            "ks": [4, 16, 48],
+            "deep": "heuristic",
+            "subtask_k": 4,
+        },
+        # reacher3 at 16^3 = 4096 cells: one 4096^2 NMF costs ~8 s per subtask on this machine, so the
+        # heuristic [819, 163, 32, 6] is out of reach; one base library of 16 and a hand-chosen 2nd layer.
+        "reacher3": {"scene": "reacher3", "overrides": {"cells": [16, 16, 16]}, "ks": [16], "deep": [16, 4]},
+    },
+    "execute": {
+        "graph": "reacher2",
+        "agents": ["flat", "k16"],
+        "executor": "greedy",
+        "episodes": 64,
+        "K": 16,
+        "max_steps": 100,
+    },
+}
+QUICK = {
+    "seeds": 2,
+    "epochs": 12,
+    "max_steps": 60,
+    "weightings": ["narrative", "geometric"],
+    "graphs": {
+        "reacher2": {
+            "scene": "reacher2",
+            "overrides": {"cells": [12, 12], "samples": 16},
+            "ks": [4],
+            "deep": "heuristic",
+            "subtask_k": 4,
+        },
+        "reacher3": {
+            "scene": "reacher3",
+            "overrides": {"cells": [8, 8, 8], "samples": 8},
+            "ks": [8],
+            "deep": [8, 2],
+        },
+    },
+    "execute": {
+        "graph": "reacher2",
+        "agents": ["flat", "k4"],
+        "executor": "greedy",
+        "episodes": 8,
+        "K": 8,
+        "max_steps": 40,
+    },
+}
+
+EXPERIMENT = Experiment(
+    id="mujoco_hierarchy",
+    title="Flat vs online MLMDP vs deep hierarchy on the reacher2 (24^2) and reacher3 (16^3) graphs",
+    thesis="Sec. 4.3 / 6.5 protocols on MuJoCo graphs (issue 5 item 5)",
+    run=run,
+    plot=plot,
+    config=CONFIG,
+    quick=QUICK,
+)
