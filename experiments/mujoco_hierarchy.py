@@ -57,6 +57,32 @@ def summarise(steps, success, epochs: int, seconds: float) -> dict:
     }
 
 
+def diagnostics(agent, q_B, *, probes: int = 256, seed: int = 0) -> dict:
+    """Why a library does or does not steer, measured at the end of the last task.
+
+    ``revealed_nongoal_share``: share of non-goal boundary states whose reward the agent has observed (its
+    ``z_B = q_B = 0``; unobserved ones keep the prior), mean over runs. For library agents, also
+    ``subtask_reward_share``: at ``probes`` random interior states, the share at which a consultation of the
+    higher layer in-paints a nonzero subtask reward ``q_T`` (Eqn 4.6) given run 0's final ``q̂_B``, and
+    ``subtask_reward_mean`` (mean ``sum q_T``). The probe overwrites the agent's per-run consultation state
+    (``q_T``, ``w``, ``z_hl``), so it is taken after the agent's last use.
+    """
+    lm, n_i = agent.lm, agent.lm.n_interior
+    goal = np.asarray(q_B) > 0
+    out = {"revealed_nongoal_share": float((agent.z[:, n_i:][:, ~goal] == 0).mean())}
+    if isinstance(agent, OnlineMLMDP):
+        s = np.random.default_rng(seed).choice(n_i, size=min(probes, n_i), replace=False)
+        m, k = s.size, agent.q_T.shape[1]
+        agent.q_hat = np.repeat(agent.q_hat[:1], m, axis=0)
+        agent.w = np.repeat(agent.w[:1], m, axis=0)
+        agent.q_T, agent.z_hl = np.zeros((m, k)), np.zeros((m, lm.n_states))
+        agent.consults = np.zeros(m, dtype=np.int64)
+        agent._consult(np.arange(m), s)
+        out["subtask_reward_share"] = float(np.mean(agent.q_T.sum(axis=1) > 0))
+        out["subtask_reward_mean"] = float(agent.q_T.sum(axis=1).mean())
+    return out
+
+
 def regions(targets):
     from hlmdp.mujoco.scenes import TargetRegion
 
@@ -94,7 +120,7 @@ def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
 
 
 def run_graph(gcfg: dict, cfg: dict, seeds: list[int], *, quiet: bool) -> tuple[dict, object, dict]:
-    """All agents on one scene's graph; returns (results, graph, {name: agent of the last task})."""
+    """All agents on one scene's graph; returns (results, graph, {name: run 0's final z_eff of the last task})."""
     from hlmdp.mujoco.discretise import discretise
 
     t0 = time.perf_counter()
@@ -111,8 +137,8 @@ def run_graph(gcfg: dict, cfg: dict, seeds: list[int], *, quiet: bool) -> tuple[
     t = time.perf_counter()
     flat = ZLearning(lm, R, seed=ss)
     c = run_sequence(flat, tasks, E, T, quiet=quiet, desc=f"{gcfg['scene']} flat")
-    agents["flat"] = summarise(c.steps, c.success, E, time.perf_counter() - t)
-    final["flat"] = flat
+    agents["flat"] = summarise(c.steps, c.success, E, time.perf_counter() - t) | diagnostics(flat, tasks[-1])
+    final["flat"] = flat.z[0].copy()
     order = [(int(k),) for k in gcfg["ks"]]
     deep = heuristic_sizes(lm.n_interior) if gcfg["deep"] == "heuristic" else gcfg["deep"]
     order.append(tuple(deep))
@@ -129,7 +155,9 @@ def run_graph(gcfg: dict, cfg: dict, seeds: list[int], *, quiet: bool) -> tuple[
             agent = OnlineMLMDP(lm, R, h, seed=ss, weighting=weighting)
             c = run_sequence(agent, tasks, E, T, quiet=quiet, desc=f"{gcfg['scene']} {name}")
             agents[name] = summarise(c.steps, c.success, E, time.perf_counter() - t) | {"sizes": list(sizes)}
-            final[name] = agent
+            final[name] = agent.effective_z(np.arange(1))[0]  # run 0's final controller (before the probe)
+            agents[name] |= diagnostics(agent, tasks[-1], probes=cfg["probes"], seed=seeds[0])
+            del agent  # layer-0 dense arrays are n x 2n: do not keep one per agent on the 4k graph
     optimal = [expected_episode_steps(lm, lm.solve(q), q, T)["mean_steps"] for q in tasks]
     passive = [expected_episode_steps(lm, np.ones(lm.n_states), q, T)["mean_steps"] for q in tasks]
     res = {
@@ -169,10 +197,7 @@ def execute_final(graph, final: dict, cfg: dict, seed: int) -> dict:
     region = regions(cfg["targets"])[-1]
     lm = graph.lmdp
     q = lm.goal(graph.region_cells(region))
-    zs = {"exact": lm.solve(q)}
-    for name in ex["agents"]:
-        a = final[name]
-        zs[name] = a.effective_z(np.arange(1))[0] if isinstance(a, OnlineMLMDP) else a.z[0].copy()
+    zs = {"exact": lm.solve(q)} | {name: final[name] for name in ex["agents"]}
     ss = np.random.SeedSequence(seed)
     s_start, *s_ex = ss.spawn(len(zs) + 2)
     starts = random_starts(graph, ex["episodes"], exclude=region, seed=np.random.default_rng(s_start))
@@ -268,6 +293,7 @@ CONFIG = {
     "epochs": 150,
     "max_steps": 100,
     "weightings": ["narrative", "geometric"],  # narrative: SPEC default; geometric: the named variant
+    "probes": 256,
     "graphs": {
         # reacher2: the scene's own grid; deep = the k^k = N heuristic ([144, 36, 9, 2] at 576 cells)
         "reacher2": {
@@ -320,12 +346,38 @@ QUICK = {
     },
 }
 
-EXPERIMENT = Experiment(
-    id="mujoco_hierarchy",
-    title="Flat vs online MLMDP vs deep hierarchy on the reacher2 (24^2) and reacher3 (16^3) graphs",
-    thesis="Sec. 4.3 / 6.5 protocols on MuJoCo graphs (issue 5 item 5)",
-    run=run,
-    plot=plot,
-    config=CONFIG,
-    quick=QUICK,
-)
+# Labelled extension (not the fig4_2 protocol length): the same reacher2 agents over 1000 epochs per task, to
+# see whether the library helps once most exits have been observed (150 epochs reveal few of 576 exits).
+LONG = {
+    **CONFIG,
+    "epochs": 1000,
+    "weightings": ["narrative"],
+    "graphs": {"reacher2": {**CONFIG["graphs"]["reacher2"], "ks": [16, 48]}},
+}
+LONG_QUICK = {
+    **QUICK,
+    "epochs": 30,
+    "weightings": ["narrative"],
+    "graphs": {"reacher2": QUICK["graphs"]["reacher2"]},
+}
+
+EXPERIMENTS = [
+    Experiment(
+        id="mujoco_hierarchy",
+        title="Flat vs online MLMDP vs deep hierarchy on the reacher2 (24^2) and reacher3 (16^3) graphs",
+        thesis="Sec. 4.3 / 6.5 protocols on MuJoCo graphs (issue 5 item 5)",
+        run=run,
+        plot=plot,
+        config=CONFIG,
+        quick=QUICK,
+    ),
+    Experiment(
+        id="mujoco_hierarchy_long",
+        title="The reacher2 agents of mujoco_hierarchy over 1000 epochs per task (narrative weighting)",
+        thesis="Sec. 4.3 / 6.5 protocols on MuJoCo graphs (issue 5 item 5), long horizon",
+        run=run,
+        plot=plot,
+        config=LONG,
+        quick=LONG_QUICK,
+    ),
+]
