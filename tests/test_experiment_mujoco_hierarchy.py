@@ -64,6 +64,9 @@ def test_curves_and_numbers(record):
             assert 1 <= a["mean_steps"] <= T and np.isfinite(a["sd"]) and a["sd"] >= 0
             assert 0 <= a["success"] <= 1 and a["seconds"] > 0
             assert np.isclose(a["mean_steps"], curve.mean())
+            assert 0 < a["revealed_nongoal_share"] < 1  # some exits seen, not all (few epochs)
+            if name != "flat":
+                assert 0 <= a["subtask_reward_share"] <= 1 and a["subtask_reward_mean"] >= 0
         # the exact optimum beats the passive dynamics and every library estimate is between the two bounds
         opt, passive = np.asarray(g["optimal_steps"]), np.asarray(g["passive_steps"])
         assert np.all(opt < passive) and np.all(opt >= 1)
@@ -84,3 +87,17 @@ def test_subtasks_and_execution(record):
         assert 0 <= m["success"] <= 1 and m["episodes"] == rec["config"]["execute"]["episodes"]
     assert ex["exact"]["success"] >= ex["random"]["success"]
     assert rec["results"]["total_s"] < 60
+
+
+def test_long_variant_quick(tmp_path, monkeypatch):
+    from hlmdp.experiment import find_experiments, run_experiment
+
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+    rec = run_experiment(find_experiments()["mujoco_hierarchy_long"], tmp_path, quick=True)
+    g = rec["results"]["graphs"]
+    assert list(g) == ["reacher2"]
+    E = rec["config"]["epochs"]
+    for name, a in g["reacher2"]["agents"].items():
+        assert not name.endswith("_geometric")
+        assert len(a["curve"]) == 4 * E and np.all(np.isfinite(a["curve"]))
+    assert (tmp_path / "mujoco_hierarchy_long.png").exists()
