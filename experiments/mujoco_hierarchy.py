@@ -130,7 +130,10 @@ def run_graph(gcfg: dict, cfg: dict, seeds: list[int], *, quiet: bool) -> tuple[
     regs = regions(cfg["targets"])
     goal_cells = [graph.region_cells(r) for r in regs]
     tasks = [lm.goal(c) for c in goal_cells]
-    hier, nmf_s = build_hierarchies(lm, [[k] for k in gcfg["ks"]] + [gcfg["deep"]], quiet=quiet)
+    specs = [[k] for k in gcfg["ks"]] + [gcfg["deep"]]
+    if gcfg.get("subtask_k"):
+        specs.append([int(gcfg["subtask_k"])])  # the drawn library, also when no agent uses it
+    hier, nmf_s = build_hierarchies(lm, specs, quiet=quiet)
     ss = np.random.SeedSequence(seeds)
     R, E, T = len(seeds), cfg["epochs"], cfg["max_steps"]
     agents, final, library_steps = {}, {}, {}
@@ -358,7 +361,9 @@ LONG_QUICK = {
     **QUICK,
     "epochs": 30,
     "weightings": ["narrative"],
-    "graphs": {"reacher2": QUICK["graphs"]["reacher2"]},
+    # ks without subtask_k, as in LONG (the drawn library is then built on its own)
+    "graphs": {"reacher2": {**QUICK["graphs"]["reacher2"], "ks": [8]}},
+    "execute": {**QUICK["execute"], "agents": ["flat", "k8"]},
 }
 
 EXPERIMENTS = [
