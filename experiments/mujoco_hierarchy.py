@@ -306,9 +306,15 @@ CONFIG = {
             "deep": "heuristic",
             "subtask_k": 4,
         },
-        # reacher3 at 16^3 = 4096 cells: one 4096^2 NMF costs ~8 s per subtask on this machine, so the
-        # heuristic [819, 163, 32, 6] is out of reach; one base library of 16 and a hand-chosen 2nd layer.
-        "reacher3": {"scene": "reacher3", "overrides": {"cells": [16, 16, 16]}, "ks": [16], "deep": [16, 4]},
+        # reacher3 at 16^3 = 4096 cells: the dense task basis takes ~11 s and one KL NMF of it 70-80 s at
+        # k = 16 or 32 on an idle machine (elementwise n^2 work dominates), but its matmuls grow with k, so
+        # the heuristic [819, 163, 32, 6] (~hours) is out of reach: libraries of 16 and 64, deep [64, 8].
+        "reacher3": {
+            "scene": "reacher3",
+            "overrides": {"cells": [16, 16, 16]},
+            "ks": [16, 64],
+            "deep": [64, 8],
+        },
     },
     "execute": {
         "graph": "reacher2",
@@ -349,18 +355,17 @@ QUICK = {
     },
 }
 
-# Labelled extension (not the fig4_2 protocol length): the same reacher2 agents over 1000 epochs per task, to
-# see whether the library helps once most exits have been observed (150 epochs reveal few of 576 exits).
+# Labelled extension (not the fig4_2 protocol length): reacher2's flat, k16 and deep agents (both weightings)
+# over 1000 epochs per task, to see whether the library helps once the exits have been observed (150 epochs
+# reveal at most 150 of the 536 non-goal exits per run).
 LONG = {
     **CONFIG,
     "epochs": 1000,
-    "weightings": ["narrative"],
-    "graphs": {"reacher2": {**CONFIG["graphs"]["reacher2"], "ks": [16, 48]}},
+    "graphs": {"reacher2": {**CONFIG["graphs"]["reacher2"], "ks": [16]}},
 }
 LONG_QUICK = {
     **QUICK,
     "epochs": 30,
-    "weightings": ["narrative"],
     # ks without subtask_k, as in LONG (the drawn library is then built on its own)
     "graphs": {"reacher2": {**QUICK["graphs"]["reacher2"], "ks": [8]}},
     "execute": {**QUICK["execute"], "agents": ["flat", "k8"]},
@@ -378,7 +383,7 @@ EXPERIMENTS = [
     ),
     Experiment(
         id="mujoco_hierarchy_long",
-        title="The reacher2 agents of mujoco_hierarchy over 1000 epochs per task (narrative weighting)",
+        title="reacher2: flat vs k16 vs the heuristic deep hierarchy over 1000 epochs per task",
         thesis="Sec. 4.3 / 6.5 protocols on MuJoCo graphs (issue 5 item 5), long horizon",
         run=run,
         plot=plot,

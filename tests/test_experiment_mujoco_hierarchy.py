@@ -97,7 +97,7 @@ def test_long_variant_quick(tmp_path, monkeypatch):
     g = rec["results"]["graphs"]
     assert list(g) == ["reacher2"]
     E = rec["config"]["epochs"]
-    for name, a in g["reacher2"]["agents"].items():
-        assert not name.endswith("_geometric")
+    assert {"flat", "k8", "k8_geometric"} <= set(g["reacher2"]["agents"])
+    for a in g["reacher2"]["agents"].values():
         assert len(a["curve"]) == 4 * E and np.all(np.isfinite(a["curve"]))
     assert (tmp_path / "mujoco_hierarchy_long.png").exists()
