@@ -67,11 +67,13 @@ def test_curves_and_numbers(record):
             assert 0 < a["revealed_nongoal_share"] < 1  # some exits seen, not all (few epochs)
             if name != "flat":
                 assert 0 <= a["subtask_reward_share"] <= 1 and a["subtask_reward_mean"] >= 0
-        # the exact optimum beats the passive dynamics and every library estimate is between the two bounds
+        # the exact optimum beats the passive dynamics; library controllers take at least one step and at
+        # most the cap. (The LMDP optimum minimises state plus KL cost, not steps, so another controller may
+        # need fewer expected steps than it: no ordering against optimal_steps holds in general.)
         opt, passive = np.asarray(g["optimal_steps"]), np.asarray(g["passive_steps"])
         assert np.all(opt < passive) and np.all(opt >= 1)
         for steps in g["library_steps"].values():
-            assert np.all(np.asarray(steps) >= opt - 1e-9) and np.all(np.asarray(steps) <= T)
+            assert np.all(np.asarray(steps) >= 1) and np.all(np.asarray(steps) <= T)
 
 
 def test_subtasks_and_execution(record):
