@@ -41,6 +41,7 @@ from hlmdp.mujoco.discretise import discretise
 from hlmdp.mujoco.render import gl_available, render_frames
 from hlmdp.mujoco.scenes import load_model, scene
 from hlmdp.mujoco.simulator import Simulator
+from hlmdp.parallel import Backend
 
 SCENE = "point_mass_four_rooms"
 
@@ -125,7 +126,7 @@ def _render_rows(quick: bool) -> list[dict]:
 def _graph_rows(quick: bool) -> list[dict]:
     overrides = {"samples": 16} if quick else {}
     t0 = time.perf_counter()
-    g = discretise(SCENE, cache=False, quiet=True, **overrides)
+    g = discretise(SCENE, cache=False, **overrides)
     build = time.perf_counter() - t0
     q = g.region_goal(scene(SCENE).tasks["corner"])
     t0 = time.perf_counter()
@@ -144,7 +145,7 @@ def _reacher3_rows(quick: bool) -> list[dict]:
     if quick:
         return []
     t0 = time.perf_counter()
-    g = discretise("reacher3", cache=False, quiet=True, cells=(24, 24, 24), samples=48)
+    g = discretise("reacher3", cache=False, cells=(24, 24, 24), samples=48)
     build = time.perf_counter() - t0
     q = g.region_goal(scene("reacher3").tasks["target"])
     t0 = time.perf_counter()
@@ -164,8 +165,8 @@ def _build_child(scene_name: str, cells: tuple[int, ...], samples: int, backend:
     import resource  # POSIX only, and only the child needs it
 
     t0 = time.perf_counter()
-    g = discretise(scene_name, cache=False, quiet=True, cells=cells, samples=samples, backend=backend,
-                   workers=workers)  # fmt: skip
+    where = Backend(backend, workers)
+    g = discretise(scene_name, cache=False, cells=cells, samples=samples, backend=where)
     wall = time.perf_counter() - t0
     peak = max(resource.getrusage(w).ru_maxrss for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     keep = (

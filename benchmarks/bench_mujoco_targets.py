@@ -30,8 +30,10 @@ import numpy as np
 
 from hlmdp.mujoco.discretise import discretise
 from hlmdp.mujoco.execute import execute, random_starts
+from hlmdp.mujoco.executors import ExecutorOptions
 from hlmdp.mujoco.grid import Grid
-from hlmdp.mujoco.scenes import compile_xml, read_model, scene
+from hlmdp.mujoco.mjcf import compile_xml
+from hlmdp.mujoco.scenes import read_model, scene
 from hlmdp.mujoco.simulator import Simulator
 
 SCENE = "point_mass_four_rooms"
@@ -43,14 +45,14 @@ def _replay_rows(quick: bool) -> list[dict]:
     seeds, E = ((0,), 16) if quick else ((0, 1, 2), 64)
     rows = []
     for M in (32,) if quick else (sc.samples, 2 * sc.samples):
-        g = discretise(SCENE, samples=M, quiet=True)
-        z = g.lmdp.solve(g.region_goal(goal))
+        g = discretise(SCENE, samples=M)
+        z = g.solve(goal)
         fid = {"replay": [], "pair replay": [], "target": []}
         for ex in fid:
-            opts = {"neighbours": None} if ex == "pair replay" else {}
+            opts = ExecutorOptions(ex.split()[-1], neighbours=None if ex == "pair replay" else 16)
             for s in seeds:
                 starts = random_starts(g, E, exclude=goal, seed=100 + s)
-                run = execute(g, z, goal, starts, ex.split()[-1], seed=s, quiet=True, **opts)
+                run = execute(g, z, goal, starts, opts, seed=s)
                 fid[ex].append(run.metrics()["fidelity"])
         value = float(np.mean(fid["replay"]))
         built = f"built in {g.report['build_s']:.1f} s" + (
@@ -112,11 +114,11 @@ def _target_rows(quick: bool) -> list[dict]:
     sc = scene("reacher3")
     goal = sc.tasks["target"]
     cells, E = ((8, 8, 8), 8) if quick else ((24, 24, 24), 32)
-    g = discretise("reacher3", cells=cells, quiet=True)
-    z = g.lmdp.solve(g.region_goal(goal))
+    g = discretise("reacher3", cells=cells)
+    z = g.solve(goal)
     starts = random_starts(g, E, exclude=goal, seed=100)
-    m = execute(g, z, goal, starts, "target", seed=0, quiet=True).metrics()
-    plain = execute(g, z, goal, starts, "target", seed=0, quiet=True, verify=False).metrics()
+    m = execute(g, z, goal, starts, "target", seed=0).metrics()
+    plain = execute(g, z, goal, starts, ExecutorOptions("target", verify=False), seed=0).metrics()
     value = float(m["in_graph"])
     return [
         {

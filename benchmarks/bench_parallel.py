@@ -31,6 +31,7 @@ from hlmdp import parallel
 from hlmdp.experiment import find_experiments, run_experiment
 from hlmdp.mujoco.discretise import build_graph
 from hlmdp.mujoco.scenes import read_model, scene
+from hlmdp.parallel import Backend
 from hlmdp.utils import to_jsonable
 
 
@@ -86,7 +87,7 @@ def _sampling_rows(quick: bool) -> list[dict]:
     for workers in (1, 2):
         c0 = _child_cpu()
         graphs[workers] = build_graph(
-            xml, settings, name=name, cache=False, quiet=True, backend="process", workers=workers
+            xml, settings, name=name, cache=False, backend=Backend("process", workers)
         )
         cores[workers] = _cores(_child_cpu() - c0, graphs[workers].report["sampling_s"])
     rate = {w: g.report["steps_per_s"] for w, g in graphs.items()}

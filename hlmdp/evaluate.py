@@ -279,7 +279,7 @@ def _env_for(
     if policy == "qlearning" and (env_id in MUJOCO_ENV_IDS or env_id in DMC_ENV_IDS):
         env = gym.make(env_id, **(env_kwargs or {}))
         try:
-            return CellActionEnv.for_env(env, options=options, quiet=quiet), True
+            return CellActionEnv.for_env(env, options=options), True
         except BaseException:
             env.close()
             raise

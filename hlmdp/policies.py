@@ -19,29 +19,20 @@ import gymnasium as gym
 import numpy as np
 import scipy.sparse as sp
 
+from hlmdp.desirability import Desirability
 from hlmdp.embedding import action_policy, embed, max_temperature
 from hlmdp.envs.dm_control_env import DMControlEnv
 from hlmdp.envs.grid import GridEnv
 from hlmdp.envs.mujoco_env import MuJoCoEnv, ReacherEnv
+from hlmdp.mujoco.control import PD_GAINS, JacobianPD
 from hlmdp.mujoco.discretise import discretise
-from hlmdp.mujoco.execute import (
-    LOCAL_HOLD,
-    PLANNING_EXECUTORS,
-    LocalHold,
-    choose_controls,
-    get_executor,
-    interior_controlled,
-)
-from hlmdp.mujoco.grid import check_count
-from hlmdp.mujoco.scenes import DiscRegion, TargetRegion
+from hlmdp.mujoco.executors import PLANNING_EXECUTORS, ExecutorOptions, choose_controls, get_executor
+from hlmdp.mujoco.graph import CellGraph
+from hlmdp.mujoco.scenes import DiscRegion, Region, TargetRegion
 from hlmdp.mujoco.simulator import Simulator
-from hlmdp.solvers import UnderflowError
 from hlmdp.utils import as_generator
 
-__all__ = ["LOCAL_HOLD", "LMDPPolicy", "MuJoCoLMDPPolicy", "QLearningPolicy", "RandomPolicy"]
-
-# z below this anywhere in the interior: plan on log z from the log-space solve (z underflows float64)
-_UNDERFLOW = 1e-250
+__all__ = ["LMDPPolicy", "MuJoCoLMDPPolicy", "QLearningPolicy", "RandomPolicy"]
 
 
 def _state(obs: Any, n: int) -> int:
@@ -269,9 +260,8 @@ class LMDPPolicy:
                 admissible one).
             options: the task, as for ``env.reset(options=...)`` (e.g. ``{"goals": [(0, 0)]}``).
             seed: the policy's own random stream.
-            **mujoco: MuJoCo envs only: ``executor``, ``K``, ``min_count``, ``radius``, ``local``,
-                ``neighbours``, ``verify``, graph overrides ``graph_overrides`` (see
-                :meth:`MuJoCoLMDPPolicy.for_env`).
+            **mujoco: MuJoCo envs only: ``executor``, ``radius``, ``local``, graph overrides
+                ``graph_overrides`` (see :meth:`MuJoCoLMDPPolicy.for_env`).
         """
         owned = isinstance(env, str)
         e = gym.make(env) if owned else env
@@ -334,36 +324,37 @@ class MuJoCoLMDPPolicy:
     """The LMDP controller of a MuJoCo scene, acting from the observation alone (one env step at a time).
 
     It holds the scene's cell graph (:func:`hlmdp.mujoco.discretise.discretise`, cached on disk), the task's
-    desirability ``z`` and its own copy of the model. It keeps its own macro-step schedule: at a macro-step
+    desirability and its own copy of the model. It keeps its own macro-step schedule: at a macro-step
     boundary it chooses a control from the observation, holds it for ``hold`` physics steps, then applies
     zero control for ``brake`` steps, and chooses again (on a macro-step env, ``macro=True``, every step is a
     boundary and the env does the holding and braking). The choice follows the executors of
-    :mod:`hlmdp.mujoco.execute`, from the observed ``qpos`` / ``qvel`` instead of the simulator's state:
+    :mod:`hlmdp.mujoco.executors`, from the observed ``qpos`` / ``qvel`` instead of the simulator's state:
 
-    * ``"greedy"`` (default): simulate ``K`` uniformly random controls one macro-step ahead from the observed
-      state (the policy's own model; deterministic physics) and take the one landing in the cell of highest
-      ``z`` among the well-sampled successors of the current cell (``counts >= min_count``; all samples
-      if none is).
+    * ``"greedy"`` (default): simulate ``n_candidates`` uniformly random controls one macro-step ahead from
+      the observed state (the policy's own model; deterministic physics) and take the one landing in the
+      cell of highest ``z`` among the well-sampled successors of the current cell (``counts >= min_count``;
+      all samples if none is).
     * ``"resample"``: as greedy, but draw the sample with probability proportional to ``z`` of its landing cell.
-    * ``"target"``: draw the next cell from ``u(.|s)`` and apply the stored graph control whose recorded
-      displacement, added to the observed position, ends nearest that cell's centre (no look-ahead).
+    * ``"target"``: draw the next cell from ``u(.|s)`` and apply the stored graph control landing nearest
+      that cell's centre.
     * ``"replay"``: replay a stored graph control drawn ``∝ z`` of its landing among the ``neighbours``
       recorded samples nearest the observed position (no look-ahead).
     * ``"receding"``: the state-adaptive schedule. Every ``hold`` env steps, without braking, simulate the
       full macro-step (hold, then brake) from the observed, moving state for the ``{lo, mid, hi}**nu``
-      controls and ``K`` random ones, and apply the one landing highest in the interpolated ``log z``
-      (:func:`hlmdp.mujoco.execute.interpolated_log_z`) for the next ``hold`` steps.
+      controls and ``n_candidates`` random ones, and apply the one landing highest in the interpolated
+      ``log z`` (:meth:`hlmdp.mujoco.graph.CellGraph.interpolated_log_z`) for the next ``hold`` steps.
 
-    With a ``local`` hold controller (:class:`hlmdp.mujoco.execute.LocalHold`), whenever the effector is
-    within ``local.near`` of the target the policy hands over to it (a Jacobian-transpose PD law that
-    converges onto the target and keeps it there; its control vanishes at the target) and resumes the
-    executor's schedule with a fresh decision once the effector leaves.
+    With a ``local`` controller (:class:`hlmdp.mujoco.control.JacobianPD`), whenever the effector is within
+    ``local.near`` of the target the policy hands over to it (a Jacobian-transpose PD law that converges onto
+    the target and keeps it there; its control vanishes at the target) and resumes the executor's schedule
+    with a fresh decision once the effector leaves.
 
-    ``z`` is solved exactly (:meth:`hlmdp.lmdp.LMDP.solve`); where it falls below 1e-250 anywhere (large
-    graphs underflow float64 far from the goal), the policy plans on ``log z`` from the log-space solve
-    (:meth:`hlmdp.lmdp.LMDP.log_solve`) instead, so it never degrades to the passive dynamics.
+    Each task's :class:`~hlmdp.desirability.Desirability` is solved once (:meth:`CellGraph.solve
+    <hlmdp.mujoco.graph.CellGraph.solve>`: ``z`` exactly, or ``log z`` from the log-space solve where ``z``
+    underflows on large graphs far from the goal, so the plan never degrades to the passive dynamics) and
+    cached with its controlled dynamics.
 
-    The decision itself is :func:`hlmdp.mujoco.execute.choose_controls` on the state rebuilt from the
+    The decision itself is :func:`hlmdp.mujoco.executors.choose_controls` on the state rebuilt from the
     observation (``qpos``, ``qvel``; time and everything else at reset), so a policy and
     :func:`hlmdp.mujoco.execute.execute` make the same choice from the same state and random stream.
 
@@ -374,53 +365,44 @@ class MuJoCoLMDPPolicy:
     indicator, so this is the composition of the per-cell task basis).
 
     Args:
-        graph: the scene's :class:`~hlmdp.mujoco.discretise.CellGraph`.
+        graph: the scene's :class:`~hlmdp.mujoco.graph.CellGraph`.
         region: the fixed goal region (point mass); None for reachers.
         reacher: read the target from the observation.
         radius: target radius (reachers).
         macro: the env's steps are macro-steps.
-        executor: ``"greedy"``, ``"resample"``, ``"target"``, ``"replay"`` or ``"receding"``.
-        K: sampled controls per choice (greedy / resample / receding).
-        min_count: graph count of a well-sampled successor (greedy).
+        executor: the :class:`~hlmdp.mujoco.executors.ExecutorOptions` (or a planning executor's name:
+            ``"greedy"``, ``"resample"``, ``"target"``, ``"replay"`` or ``"receding"``, default settings).
         seed: the policy's own random stream (sampled controls, cell draws).
-        local: the :class:`~hlmdp.mujoco.execute.LocalHold` near the target (None: the executor only);
+        local: the :class:`~hlmdp.mujoco.control.JacobianPD` near the target (None: the executor only);
             needs one physics step per env step and a target position (reachers, or a
             :class:`~hlmdp.mujoco.scenes.DiscRegion`).
-        neighbours, verify: ``replay``'s local draw and ``target``'s in-graph check
-            (:func:`hlmdp.mujoco.execute.choose_controls`).
     """
 
     EXECUTORS = PLANNING_EXECUTORS
 
     def __init__(
         self,
-        graph: Any,
+        graph: CellGraph,
         *,
-        region: Any = None,
+        region: Region | None = None,
         reacher: bool = False,
         radius: float = 0.05,
         macro: bool = False,
-        executor: str = "greedy",
-        K: int = 16,
-        min_count: int = 2,
-        seed: Any = None,
-        local: LocalHold | None = None,
-        neighbours: int | None = 16,
-        verify: bool = True,
+        executor: str | ExecutorOptions = "greedy",
+        seed: int | np.random.Generator | None = None,
+        local: JacobianPD | None = None,
     ) -> None:
-        self._executor = get_executor(executor, planning=True)
-        K, min_count = check_count("K", K, 1), check_count("min_count", min_count, 1)
-        if neighbours is not None:
-            neighbours = check_count("neighbours", neighbours, 1)
-        if not isinstance(verify, bool | np.bool_):
-            raise TypeError(f"verify must be a bool, got {verify!r}")
+        self.options = ExecutorOptions.of(executor)
+        self._executor = get_executor(self.options.executor, planning=True)
         if local is not None:
-            if not isinstance(local, LocalHold):
-                raise TypeError(f"local must be a LocalHold or None, got {type(local).__name__}")
+            if not isinstance(local, JacobianPD):
+                raise TypeError(f"local must be a JacobianPD or None, got {type(local).__name__}")
             if macro:
-                raise ValueError("local hold needs one physics step per env step (macro=False)")
+                raise ValueError("the local controller needs one physics step per env step (macro=False)")
             if not reacher and not hasattr(region, "pos"):
-                raise ValueError("local hold needs a target position: a reacher, or a region with pos")
+                raise ValueError(
+                    "the local controller needs a target position: a reacher, or a region with pos"
+                )
         if not reacher and region is None:
             raise ValueError(
                 "a goal region is needed (or reacher=True to read the target from the observation)"
@@ -432,39 +414,31 @@ class MuJoCoLMDPPolicy:
         self.nq = graph.grid.d
         self.n_obs = 2 * self.nq + (2 if reacher else 0)
         self.reacher, self.radius, self.macro = bool(reacher), float(radius), bool(macro)
-        self.executor, self.K, self.min_count = executor, int(K), int(min_count)
+        self.executor = self.options.executor
         self.hold, self.brake = graph.settings.hold, graph.settings.brake
         self.ctrlrange = np.array(self.model.actuator_ctrlrange, dtype=np.float64)
         self.region = region
-        self.local, self.neighbours, self.verify = local, neighbours, bool(verify)
-        self._z: dict[tuple, np.ndarray] = {}
-        self._log_z: dict[tuple, np.ndarray | None] = {}
-        self._U: dict[tuple, Any] = {}
-        self._counts = graph.counts.tocsr()
-        self._sim = None
+        self.local = local
+        self._tasks: dict[tuple, Desirability] = {}
+        self._sim: Simulator | None = None
         self._task_key: tuple | None = None
         self.rng = as_generator(seed)
         self.decisions = 0  # executor decisions taken (compute accounting)
-        self.local_steps = 0  # env steps under the local hold
+        self.local_steps = 0  # env steps under the local controller
         self.new_episode()
 
     # ------------------------------------------------------------------------------------ build
     @classmethod
     def for_env(
         cls,
-        env: Any,
+        env: str | gym.Env,
         *,
         options: dict | None = None,
-        seed: Any = None,
-        executor: str | None = None,
-        K: int = 16,
-        min_count: int = 2,
+        seed: int | np.random.Generator | None = None,
+        executor: str | ExecutorOptions | None = None,
         radius: float | None = None,
         graph_overrides: dict | None = None,
-        quiet: bool | None = None,
         local: bool | None = None,
-        neighbours: int | None = 16,
-        verify: bool = True,
     ) -> MuJoCoLMDPPolicy:
         """The policy for a :class:`~hlmdp.envs.mujoco_env.MuJoCoEnv` or a dm_control task (an id or env).
 
@@ -473,14 +447,13 @@ class MuJoCoLMDPPolicy:
             options: the task, as for ``env.reset(options=...)`` (applied to ``env`` with ``reset(seed=0)``);
                 not allowed for dm_control (its task is its own).
             seed: the policy's random stream.
-            executor: see the class; default ``"receding"`` on dm_control's tasks, ``"greedy"`` on hlmdp's.
-            K, min_count, neighbours, verify: see the class.
+            executor: the :class:`~hlmdp.mujoco.executors.ExecutorOptions` or an executor's name; default
+                ``"receding"`` on dm_control's tasks, ``"greedy"`` on hlmdp's.
             radius: reacher target radius; default the env's (dm_control: its reward bound, the target
                 radius plus the finger radius).
             graph_overrides: discretisation setting overrides (e.g. ``{"samples": 32}``).
-            quiet: silence the graph-building progress bar.
-            local: hand over to the :class:`~hlmdp.mujoco.execute.LocalHold` near the target (gains of
-                :data:`LOCAL_HOLD`); default True on dm_control's tasks, False on hlmdp's.
+            local: hand over to the :class:`~hlmdp.mujoco.control.JacobianPD` near the target (gains of
+                :data:`~hlmdp.mujoco.control.PD_GAINS`); default True on dm_control's tasks, False on hlmdp's.
 
         dm_control's tasks get graphs of their own models (scenes ``dmc_reacher``, ``dmc_point_mass``:
         the physics the benchmark runs), one graph for every target of the domain; the policy runs on
@@ -489,25 +462,24 @@ class MuJoCoLMDPPolicy:
         owned = isinstance(env, str)
         e = gym.make(env) if owned else env
         try:
-            u = e.unwrapped
-            scene, macro, region, r = _mujoco_task(u, options, radius)
-            dmc = isinstance(u, DMControlEnv)
+            task_env = e.unwrapped
+            scene, macro, region, r = _mujoco_task(task_env, options, radius)
+            dmc = isinstance(task_env, DMControlEnv)
             executor = ("receding" if dmc else "greedy") if executor is None else executor
             local = dmc if local is None else local
             if not isinstance(local, bool | np.bool_):
                 raise TypeError(f"local must be a bool or None, got {local!r}")
-            graph = discretise(scene, quiet=quiet, **(graph_overrides or {}))
+            graph = discretise(scene, **(graph_overrides or {}))
             task = {"region": region} if r is None else {"reacher": True, "radius": r}
-            hold = None
+            pd = None
             if local:
                 kind = "reacher" if r is not None else "point_mass"
                 if macro:
-                    raise ValueError("local hold needs the physics-step env (one physics step per env step)")
-                hold = LocalHold(graph.model, **LOCAL_HOLD[kind])
-            return cls(
-                graph, **task, macro=macro, executor=executor, K=K, min_count=min_count, seed=seed,
-                local=hold, neighbours=neighbours, verify=verify,
-            )  # fmt: skip
+                    raise ValueError(
+                        "the local controller needs the physics-step env (one physics step per env step)"
+                    )
+                pd = JacobianPD.of(graph.model, PD_GAINS[kind])
+            return cls(graph, **task, macro=macro, executor=executor, seed=seed, local=pd)
         finally:
             if owned:
                 e.close()
@@ -528,8 +500,9 @@ class MuJoCoLMDPPolicy:
             self._sim.close()
             self._sim = None
 
-    def desirability(self, target: Any = None) -> np.ndarray:
-        """``(n_states,)`` ``z`` of the task (reachers: of the target ``(x, y)``), solved once and cached."""
+    def desirability(self, target: np.ndarray | None = None) -> Desirability:
+        """The task's :class:`~hlmdp.desirability.Desirability` (reachers: of the target ``(x, y)``), solved
+        once and cached."""
         if self.reacher:
             if target is None:
                 raise ValueError("a reacher policy needs the target (x, y)")
@@ -538,92 +511,66 @@ class MuJoCoLMDPPolicy:
             region = TargetRegion(key, self.radius)
         else:
             key, region = ("fixed",), self.region
-        if key not in self._z:
-            if len(self._z) > 256:  # many random targets: keep the cache bounded
-                self._z.clear()
-                self._U.clear()
-                self._log_z.clear()
-            lm = self.graph.lmdp
-            q_B = lm.goal(self.graph.region_cells(region))
-            try:
-                z = lm.solve(q_B)
-                log_z = lm.log_solve(q_B) if np.any(z[: self.graph.n] < _UNDERFLOW) else None
-            except UnderflowError:  # z leaves float64 far from the goal: plan on log z there
-                log_z = lm.log_solve(q_B)
-                z = np.exp(log_z)
-            self._z[key], self._log_z[key] = z, log_z
+        if key not in self._tasks:
+            if len(self._tasks) > 256:  # many random targets: keep the cache bounded
+                self._tasks.clear()
+            self._tasks[key] = self.graph.solve(region)
         self._task_key = key
-        return self._z[key]
+        return self._tasks[key]
 
-    def log_desirability(self, target: Any = None) -> np.ndarray:
-        """``(n_states,)`` ``log z`` of the task: from the log-space solve where ``z`` underflows, else ``log z``."""
-        z = self.desirability(target)
-        lz = self._log_z[self._task_key]
-        if lz is not None:
-            return lz
-        with np.errstate(divide="ignore"):
-            return np.log(z)
+    def log_desirability(self, target: np.ndarray | None = None) -> np.ndarray:
+        """``(n_states,)`` ``log z`` of the task (from the log-space solve where ``z`` underflows)."""
+        return self.desirability(target).log_z
 
-    def act(self, obs: Any) -> np.ndarray:
+    def act(self, obs: np.ndarray) -> np.ndarray:
         """The control for this env step, ``(nu,)`` float32, from the observation alone."""
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape != (self.n_obs,):
             raise ValueError(f"observation must have shape ({self.n_obs},), got {obs.shape}")
         prev = self._task_key
-        z = self.desirability(obs[2 * self.nq :] if self.reacher else None)
+        task = self.desirability(obs[2 * self.nq :] if self.reacher else None)
         if self.reacher and prev is not None and self._task_key != prev:
             self.new_episode()  # a new target means a new episode: restart the schedule
         if self.macro:
-            return self._choose(obs, z).astype(np.float32)
+            return self._choose(obs, task).astype(np.float32)
         nq = self.nq
         if self.local is not None:
             target = obs[2 * nq :] if self.reacher else np.asarray(self.region.pos, dtype=np.float64)
             if self.local.active(obs[:nq], target):
-                self._k = 0  # leaving the hold starts a fresh decision
+                self._k = 0  # leaving the local controller starts a fresh decision
                 self.local_steps += 1
                 return self.local.control(obs[:nq], obs[nq : 2 * nq], target).astype(np.float32)
         if self._executor.receding:  # decide every `hold` steps from the moving state, never brake
             if self._k % self.hold == 0:
-                self._ctrl = self._choose(obs, z)
+                self._ctrl = self._choose(obs, task)
             self._k = (self._k + 1) % self.hold
             return self._ctrl.astype(np.float32)
         k = self._k
         self._k = (k + 1) % (self.hold + self.brake)
         if k == 0:
-            self._ctrl = self._choose(obs, z)
+            self._ctrl = self._choose(obs, task)
         return (self._ctrl if k < self.hold else np.zeros_like(self._ctrl)).astype(np.float32)
 
     def lookahead_per_decision(self) -> int:
         """Physics steps the executor simulates per decision (0 for those without look-ahead)."""
         g, ex = self.graph, self._executor
         macro = self.hold + self.brake
+        K = self.options.n_candidates
         if ex.receding:
-            return (3**self.model.nu + self.K) * macro
+            return (3**self.model.nu + K) * macro
         if ex.lookahead:
-            return self.K * macro
-        if ex.name == "target" and self.verify:
+            return K * macro
+        if ex.name == "target" and self.options.verify:
             return int(np.diff(g.cell_start).max()) * macro  # at most the cell's stored controls
         return 0
 
-    def _choose(self, obs: np.ndarray, z: np.ndarray) -> np.ndarray:
+    def _choose(self, obs: np.ndarray, task: Desirability) -> np.ndarray:
         self.decisions += 1
-        g, nq = self.graph, self.nq
-        U = None
-        log_z = self._log_z.get(self._task_key)
-        if self._executor.draws_cell:
-            key = self._task_key
-            if key not in self._U:
-                self._U[key] = interior_controlled(g, z if log_z is None else log_z, log=log_z is not None)
-            U = self._U[key]
         if self._sim is None:
             self._sim = Simulator(self.model, nthread=1)
-        sim = self._sim
+        sim, nq = self._sim, self.nq
         state = sim.states_at(obs[None, :nq], obs[None, nq : 2 * nq])
-        ctrl, _ = choose_controls(
-            g, None if log_z is not None else z, state, self.executor, rng=self.rng, sim=sim, K=self.K,
-            min_count=self.min_count, U=U, counts=self._counts, log_z=log_z, neighbours=self.neighbours,
-            verify=self.verify,
-        )  # fmt: skip
+        ctrl, _ = choose_controls(self.graph, task, state, self.options, rng=self.rng, sim=sim)
         return ctrl[0]
 
 

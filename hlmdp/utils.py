@@ -20,6 +20,7 @@ from tqdm.auto import tqdm
 __all__ = [
     "as_generator",
     "atomic_path",
+    "check_count",
     "ensure_gl_backend",
     "file_mode",
     "mujoco_threads",
@@ -42,6 +43,13 @@ def as_generator(seed: int | np.random.Generator | np.random.SeedSequence | None
     if seed is None or isinstance(seed, int | np.integer | np.random.SeedSequence):
         return np.random.default_rng(seed)
     raise TypeError(f"seed must be an int, numpy Generator, SeedSequence or None, got {type(seed).__name__}")
+
+
+def check_count(name: str, value: object, least: int) -> int:
+    """``value`` as an int, or ``ValueError`` naming ``name`` unless it is an integer (not a bool) ``>= least``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
+        raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    return int(value)
 
 
 def quiet_default() -> bool:

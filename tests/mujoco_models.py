@@ -1,6 +1,6 @@
 """Small inline MJCF models shared by the tests/test_mujoco_*.py files."""
 
-from hlmdp.mujoco.grid import Settings
+from hlmdp.mujoco.grid import GridSettings
 
 # A point mass in a 5 x 5 grid of 0.024 cells over [-0.06, 0.06]^2; a wall box blocks cells x=2, y=1..3.
 TINY = """
@@ -45,4 +45,4 @@ def tiny_settings(**kw):
         seed=0,
     )
     base.update(kw)
-    return Settings(**base)
+    return GridSettings(**base)

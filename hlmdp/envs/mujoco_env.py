@@ -542,7 +542,6 @@ class CellActionEnv(gym.Wrapper):
         options: dict | None = None,
         graph: Any = None,
         controls: np.ndarray | None = None,
-        quiet: bool | None = None,
     ) -> CellActionEnv:
         """The tabular view of a macro-step MuJoCo env with a fixed task (an id or an env instance).
 
@@ -564,7 +563,6 @@ class CellActionEnv(gym.Wrapper):
             graph: the scene's cell graph; default :func:`hlmdp.mujoco.discretise.discretise` of the scene
                 (cached on disk).
             controls: the action set (see the class).
-            quiet: silence the graph-building progress bar.
         """
         e = gym.make(env) if isinstance(env, str) else env
         u = e.unwrapped
@@ -590,7 +588,7 @@ class CellActionEnv(gym.Wrapper):
                 "options {'goal': 'target'} or {'target': (x, y)}"
             )
         if graph is None:
-            graph = discretise(u.scene_name, quiet=quiet)
+            graph = discretise(u.scene_name)
         return cls(e, graph, controls)
 
     def __init__(self, env: gym.Env, graph: Any, controls: np.ndarray | None = None) -> None:

@@ -26,6 +26,7 @@ uses seed ``first_seed + i``, for the env and the policy; the controllers were d
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass, replace
@@ -36,8 +37,8 @@ import numpy as np
 
 from hlmdp.baselines import MPPIPolicy, episode_returns
 from hlmdp.experiment import Config, Experiment
-from hlmdp.mujoco.execute import LocalHold
-from hlmdp.policies import LOCAL_HOLD, MuJoCoLMDPPolicy, RandomPolicy
+from hlmdp.mujoco.control import PD_GAINS, JacobianPD
+from hlmdp.policies import MuJoCoLMDPPolicy, RandomPolicy
 
 TASKS = ("reacher-easy", "reacher-hard", "point_mass-easy")
 POLICIES = ("lmdp", "local_only", "mppi", "random")
@@ -59,13 +60,13 @@ class DmcBenchmarkConfig(Config):
 
 
 class LocalOnly:
-    """The ablation: the local hold controller from the first step, everywhere (no graph, no look-ahead)."""
+    """The ablation: the local controller from the first step, everywhere (no graph, no look-ahead)."""
 
     def __init__(self, env: Any) -> None:
         u = env.unwrapped
         self.reacher = u.domain == "reacher"
-        gains = {k: v for k, v in LOCAL_HOLD[u.domain].items() if k != "near"}
-        self.hold = LocalHold(u.physics.model.ptr, **gains, near=1.0)
+        gains = dataclasses.replace(PD_GAINS[u.domain], near=1.0)
+        self.pd = JacobianPD.of(u.physics.model.ptr, gains)
         self.nq = u.physics.model.nq
         self.target = None if self.reacher else np.array(u.physics.named.model.geom_pos["target", :2])
 
@@ -73,13 +74,13 @@ class LocalOnly:
         obs = np.asarray(obs, dtype=np.float64)
         nq = self.nq
         target = obs[2 * nq :] if self.reacher else self.target
-        return self.hold.control(obs[:nq], obs[nq : 2 * nq], target).astype(np.float32)
+        return self.pd.control(obs[:nq], obs[nq : 2 * nq], target).astype(np.float32)
 
 
 def make_policy(name: str, env: Any, config: DmcBenchmarkConfig, quiet: bool) -> Any:
     """The policy ``name`` for ``env`` (each is reset with the episode's seed by :func:`episode_returns`)."""
     if name == "lmdp":
-        return MuJoCoLMDPPolicy.for_env(env, seed=0, quiet=quiet)
+        return MuJoCoLMDPPolicy.for_env(env, seed=0)
     if name == "local_only":
         return LocalOnly(env)
     if name == "mppi":

@@ -134,7 +134,7 @@ def run_seed(config: GymComparisonConfig, seed: int, *, quiet: bool) -> dict:
             q_env = env
         else:
             tasks = [{"goal": spec["base"]}, {"goal": spec["composed"]}]
-            graph = discretise(env.unwrapped.scene_name, quiet=quiet)
+            graph = discretise(env.unwrapped.scene_name)
             lm = graph.lmdp
             sc = env.unwrapped.scene
             parts = [graph.region_cells(sc.tasks[g]) for g in spec["composed"]]
@@ -147,21 +147,20 @@ def run_seed(config: GymComparisonConfig, seed: int, *, quiet: bool) -> dict:
             r["lmdp"] = _episodes(
                 evaluate(
                     env, lambda e, s, o=opts: LMDPPolicy.for_env(e, options=o, seed=s), episodes=E,
-                    seeds=seeds, options=opts, quiet=True,
+                    seeds=seeds, options=opts,
                 )
             )  # fmt: skip
             r["random"] = _episodes(
                 evaluate(
                     env, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds, options=opts,
-                    quiet=True,
                 )
             )  # fmt: skip
             r["qlearning"] = {}
-            for b in progress(budgets, desc=f"{label} {name} Q-learning", quiet=quiet):
+            for b in progress(budgets, desc=f"{label} {name} Q-learning"):
                 res = evaluate(
                     q_env,
                     lambda e, s, b=b, o=opts: QLearningPolicy.train(e, episodes=b, seed=s, options=o, **q_kw),
-                    episodes=E, seeds=seeds, options=opts, quiet=True,
+                    episodes=E, seeds=seeds, options=opts,
                 )  # fmt: skip
                 r["qlearning"][str(b)] = _episodes(res)
             rec[name] = r
@@ -172,12 +171,11 @@ def run_seed(config: GymComparisonConfig, seed: int, *, quiet: bool) -> dict:
     for env_id in config.reachers:
         lm_res = evaluate(
             env_id,
-            lambda e, s: LMDPPolicy.for_env(e, seed=s, quiet=quiet),
+            lambda e, s: LMDPPolicy.for_env(e, seed=s),
             episodes=E,
             seeds=seeds,
-            quiet=True,
         )
-        rnd = evaluate(env_id, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds, quiet=True)
+        rnd = evaluate(env_id, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds)
         reach[env_id] = {"lmdp": _episodes(lm_res), "random": _episodes(rnd)}
     out["reachers"] = reach
     return out

@@ -34,11 +34,13 @@ import numpy as np
 
 from hlmdp.agents import ZLearning
 from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate, run_sequence
+from hlmdp.desirability import Desirability
 from hlmdp.experiment import Config, Experiment, Settings
 from hlmdp.experiments.common import plot_curve, pyplot, step_summary, task_boundaries
 from hlmdp.hierarchy import Hierarchy, heuristic_sizes
 from hlmdp.mujoco.discretise import discretise
 from hlmdp.mujoco.execute import execute, random_starts
+from hlmdp.mujoco.executors import ExecutorOptions
 from hlmdp.mujoco.render import heatmap_png, workspace_png
 from hlmdp.mujoco.scenes import TargetRegion
 from hlmdp.utils import progress
@@ -153,7 +155,7 @@ def run_graph(
     """All agents on one scene's graph; returns (results, graph, {name: run 0's final z_eff of the last task})."""
 
     t0 = time.perf_counter()
-    graph = discretise(gcfg.scene, quiet=quiet, **gcfg.overrides)
+    graph = discretise(gcfg.scene, **gcfg.overrides)
     load_s = time.perf_counter() - t0
     lm = graph.lmdp
     regs = regions(cfg.targets)
@@ -238,13 +240,18 @@ def execute_final(graph, final: dict, cfg: MujocoHierarchyConfig, seed: int) -> 
     s_start, *s_ex = ss.spawn(len(zs) + 2)
     starts = random_starts(graph, ex.episodes, exclude=region, seed=np.random.default_rng(s_start))
     out = {"executor": ex.executor, "episodes": ex.episodes, "task": region.label}
-    kw = dict(K=ex.K, max_steps=ex.max_steps, quiet=True)
+    options = ExecutorOptions(ex.executor, n_candidates=ex.K)
     for i, (name, z) in enumerate(zs.items()):
         t = time.perf_counter()
-        ep = execute(graph, z, region, starts, ex.executor, seed=np.random.default_rng(s_ex[i]), **kw)
+        task = Desirability.from_z(lm, z)
+        ep = execute(
+            graph, task, region, starts, options, seed=np.random.default_rng(s_ex[i]), max_steps=ex.max_steps
+        )
         out[name] = ep.metrics() | {"seconds_wall": time.perf_counter() - t}
     t = time.perf_counter()
-    ep = execute(graph, None, region, starts, "random", seed=np.random.default_rng(s_ex[-1]), **kw)
+    ep = execute(
+        graph, None, region, starts, "random", seed=np.random.default_rng(s_ex[-1]), max_steps=ex.max_steps
+    )
     out["random"] = ep.metrics() | {"seconds_wall": time.perf_counter() - t}
     return out
 
@@ -271,7 +278,7 @@ def _subtask_image(record: dict, key: str, which: str):
     import matplotlib.image as mpimg  # heavy, and needed only to draw
 
     g = record["config"]["graphs"][key]
-    graph = discretise(g["scene"], quiet=True, **g.get("overrides", {}))
+    graph = discretise(g["scene"], **g.get("overrides", {}))
     sub = record["results"]["graphs"][key]["subtasks"]
     labels = np.asarray(sub["labels"], dtype=np.float64)
     with tempfile.TemporaryDirectory() as d:

@@ -44,7 +44,7 @@ def _name(sizes) -> str:
 def run(config: MujocoContinueConfig, seeds, *, quiet):
     out = {}
     for key, g in config.graphs.items():
-        graph = discretise(g.scene, quiet=quiet, **g.overrides)
+        graph = discretise(g.scene, **g.overrides)
         lm = graph.lmdp
         tasks = [lm.goal(graph.region_cells(r)) for r in mh.regions(config.targets)]
         deep = heuristic_sizes(lm.n_interior) if g.deep == "heuristic" else list(g.deep)

@@ -22,6 +22,7 @@ import os
 import re
 import sys
 import time
+import types
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,8 +31,9 @@ import mujoco
 import numpy as np
 import scipy.sparse as sp
 
+from hlmdp.mujoco.cells import CellSpace
 from hlmdp.mujoco.graph import SAMPLE_FIELDS, CellGraph, cell_lmdp
-from hlmdp.mujoco.grid import Grid, Settings
+from hlmdp.mujoco.grid import GridSettings
 from hlmdp.mujoco.mjcf import compiled_xml
 from hlmdp.mujoco.sampling import RNG_SCHEME
 from hlmdp.utils import atomic_path
@@ -45,6 +47,7 @@ __all__ = [
     "cache_dir",
     "cache_key",
     "cache_path",
+    "canonical_key",
     "check_name",
     "clean_temp_files",
     "load_graph",
@@ -90,14 +93,19 @@ def check_name(name: str) -> str:
     return name
 
 
-def cache_key(xml: str, settings: Settings) -> str:
+def cache_key(xml: str, settings: GridSettings) -> str:
     """Hex SHA-256 of the compiled XML, the MuJoCo version, the RNG scheme, the file format and the settings."""
+    return canonical_key(compiled_xml(xml), settings)
+
+
+def canonical_key(compiled: str, settings: GridSettings) -> str:
+    """:func:`cache_key` of a model whose compiled XML (:func:`hlmdp.mujoco.mjcf.compile_spec`) is at hand."""
     blob = json.dumps(
         {
             "format": FORMAT_VERSION,
             "rng": RNG_SCHEME,
             "mujoco": mujoco.__version__,
-            "xml": hashlib.sha256(compiled_xml(xml).encode()).hexdigest(),
+            "xml": hashlib.sha256(compiled.encode()).hexdigest(),
             "settings": settings.as_dict(),
         },
         sort_keys=True,
@@ -128,7 +136,7 @@ def _stopped(pid: int) -> bool:
         return False
 
 
-def _holder(fh) -> int | None:
+def _holder(fh: io.TextIOBase) -> int | None:
     """The pid written into an open lock file, if any."""
     fh.seek(0)
     text = fh.read().strip()
@@ -150,11 +158,51 @@ def _timeout(timeout: float | None) -> float:
     return value
 
 
-def _same_file(fh, lock: Path) -> bool:
+def _same_file(fh: io.TextIOBase, lock: Path) -> bool:
     try:
         return os.stat(lock).st_ino == os.fstat(fh.fileno()).st_ino
     except FileNotFoundError:
         return False
+
+
+def _acquire(fcntl: types.ModuleType, lock: Path, path: Path, limit: float, poll: float) -> io.TextIOBase:
+    """The open, exclusively locked ``lock`` file (see :func:`build_lock`): waits for a live holder, takes
+    over a dead one's, and raises :class:`CacheLockTimeout` after ``limit`` seconds."""
+    t0 = time.monotonic()
+    told = False
+    while True:
+        fh = open(lock, "a+")  # closed below, or by build_lock when the lock is released
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = _holder(fh)
+            if pid is not None and not _pid_alive(pid) and _same_file(fh, lock):
+                # the builder died; an orphaned child still holds the flock: replace the lock file
+                lock.unlink(missing_ok=True)
+                warnings.warn(f"took over the graph lock {lock} of dead pid {pid}", stacklevel=4)
+                fh.close()
+                continue
+            fh.close()
+            waited = time.monotonic() - t0
+            who = f"pid {pid}" if pid is not None else "another process"
+            if pid is not None and _stopped(pid):
+                who += f" (stopped: resume it with 'kill -CONT {pid}')"
+            if waited >= limit:
+                raise CacheLockTimeout(
+                    f"gave up after {waited:.0f} s waiting for {who}, which holds the graph lock {lock}; "
+                    f"if no build is running, {f'stop pid {pid} or ' if pid is not None else ''}delete {lock}"
+                ) from None
+            if not told and waited >= min(LOCK_NOTICE, limit / 2):
+                print(
+                    f"hlmdp: waiting for {who} to finish building {path.name} (lock {lock})", file=sys.stderr
+                )
+                told = True
+            time.sleep(poll)
+            continue
+        if not _same_file(fh, lock):  # taken over (unlinked) between open and flock: lock the new file
+            fh.close()
+            continue
+        return fh
 
 
 @contextlib.contextmanager
@@ -179,41 +227,7 @@ def build_lock(path: Path, *, timeout: float | None = None, poll: float = 0.2) -
             f"cannot create the graph cache folder {str(path.parent)!r} (HLMDP_CACHE): {err}"
         ) from None
     lock = path.with_name(path.name + ".lock")
-    t0 = time.monotonic()
-    told = False
-    while True:
-        fh = open(lock, "a+")  # closed below, or when the lock is released
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            pid = _holder(fh)
-            if pid is not None and not _pid_alive(pid) and _same_file(fh, lock):
-                # the builder died; an orphaned child still holds the flock: replace the lock file
-                lock.unlink(missing_ok=True)
-                warnings.warn(f"took over the graph lock {lock} of dead pid {pid}", stacklevel=3)
-                fh.close()
-                continue
-            fh.close()
-            waited = time.monotonic() - t0
-            who = f"pid {pid}" if pid is not None else "another process"
-            if pid is not None and _stopped(pid):
-                who += f" (stopped: resume it with 'kill -CONT {pid}')"
-            if waited >= limit:
-                raise CacheLockTimeout(
-                    f"gave up after {waited:.0f} s waiting for {who}, which holds the graph lock {lock}; "
-                    f"if no build is running, {f'stop pid {pid} or ' if pid is not None else ''}delete {lock}"
-                ) from None
-            if not told and waited >= min(LOCK_NOTICE, limit / 2):
-                print(
-                    f"hlmdp: waiting for {who} to finish building {path.name} (lock {lock})", file=sys.stderr
-                )
-                told = True
-            time.sleep(poll)
-            continue
-        if not _same_file(fh, lock):  # taken over (unlinked) between open and flock: lock the new file
-            fh.close()
-            continue
-        break
+    fh = _acquire(fcntl, lock, path, limit, poll)
     try:
         fh.seek(0)
         fh.truncate()
@@ -264,39 +278,40 @@ def save_graph(path: Path, g: CellGraph) -> None:
         )
 
 
-def load_graph(path: Path, key: str, settings: Settings, xml: str, name: str) -> CellGraph:
-    """Load and validate a cached graph; any inconsistency raises ``ValueError``."""
+def load_graph(path: Path, key: str, space: CellSpace, xml: str, name: str) -> CellGraph:
+    """Load and validate a cached graph of the cell space ``space``; any inconsistency raises ``ValueError``."""
+    settings = space.settings
     # Read the bytes first: np.load on a corrupt file can leave its handle open when it raises.
     with np.load(io.BytesIO(path.read_bytes()), allow_pickle=False) as f:
         if int(f["format"]) != FORMAT_VERSION or str(f["key"]) != key:
             raise ValueError("stale cache (format or key differs)")
         if json.loads(str(f["settings"])) != json.loads(json.dumps(settings.as_dict())):
             raise ValueError("stale cache (settings differ)")
-        index = f["index"]
-        n = int((index >= 0).sum())
+        if not np.array_equal(f["index"], space.index):
+            raise ValueError("cell index differs from the model's free cells")
+        n = space.n
         counts = sp.csr_matrix(
             (f["counts_val"].astype(np.float64), (f["counts_row"], f["counts_col"])), shape=(n, n)
         )
         samples = {k: f[f"s_{k}"] for k in SAMPLE_FIELDS}
         report = json.loads(str(f["report"]))
-    grid = Grid(settings)
-    _check_loaded(grid, index, counts, samples, settings)
-    lm = cell_lmdp(counts, settings, grid, index, name)
+    _check_loaded(space, counts, samples)
+    lm = cell_lmdp(counts, space, name)
     report = {**report, "from_cache": True}
     return CellGraph(
-        lmdp=lm, settings=settings, index=index, counts=counts, samples=samples, report=report,
-        key=key, xml=xml, name=name, from_cache=True,
+        space=space, lmdp=lm, counts=counts, samples=samples, report=report, key=key, xml=xml, name=name,
+        from_cache=True,
     )  # fmt: skip
 
 
-def _check_loaded(grid: Grid, index: np.ndarray, counts, samples: dict, settings: Settings) -> None:
-    n = int((index >= 0).sum())
-    if index.shape != (grid.n_all,) or n == 0:
-        raise ValueError("cell index has the wrong shape")
+def _check_loaded(space: CellSpace, counts: sp.csr_matrix, samples: dict[str, np.ndarray]) -> None:
+    n, M = space.n, space.settings.samples
+    if n == 0:
+        raise ValueError("the cached graph has no free cell")
     rows = np.asarray(counts.sum(axis=1)).ravel()
-    if not np.all(rows == settings.samples):
+    if not np.all(rows == M):
         raise ValueError("count rows do not sum to the number of samples per cell")
-    N = n * settings.samples
+    N = n * M
     if any(len(v) != N for v in samples.values()):
         raise ValueError("sample arrays have the wrong length")
     if not np.all(np.diff(samples["cell"].astype(np.int64) * n + samples["next"]) >= 0):

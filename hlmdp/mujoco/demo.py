@@ -10,7 +10,7 @@
    singleton-goal task basis (:class:`hlmdp.subtasks.SubtaskNMF`) and check whether the rooms emerge.
 5. For reachers, *reach and hold*: from random starts, the ``receding`` executor (re-deciding every
    ``hold`` steps from the moving arm) reaches the goal and the local hold controller
-   (:class:`hlmdp.mujoco.execute.LocalHold`) keeps the fingertip there, physics step by physics step for
+   (:class:`hlmdp.mujoco.control.JacobianPD`) keeps the fingertip there, physics step by physics step for
    ``hold_seconds``; the share of steps with the fingertip inside the target is the *time in target*
    (dm_control's reward counts exactly these steps). The goal video shows these episodes.
 6. Write ``DIR/summary.json``, desirability heat-maps (PNG), MP4/GIF videos, and print a short table.
@@ -25,10 +25,12 @@ null), the episodes, seeds and settings.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,18 +39,12 @@ import mujoco
 import numpy as np
 from sklearn.metrics import adjusted_rand_score
 
+from hlmdp.desirability import Desirability
 from hlmdp.mujoco.cache import cache_dir
+from hlmdp.mujoco.control import PD_GAINS, JacobianPD
 from hlmdp.mujoco.discretise import discretise
-from hlmdp.mujoco.execute import (
-    EXECUTORS,
-    LOCAL_HOLD,
-    PLANNING_EXECUTORS,
-    LocalHold,
-    choose_controls,
-    execute,
-    predicted_steps,
-    random_starts,
-)
+from hlmdp.mujoco.execute import execute, random_starts
+from hlmdp.mujoco.executors import EXECUTORS, PLANNING_EXECUTORS, ExecutorOptions, choose_controls
 from hlmdp.mujoco.graph import CellGraph
 from hlmdp.mujoco.render import (
     floor_heat_model,
@@ -78,7 +74,7 @@ class DemoConfig:
         episodes: episodes per executor (None: 64, quick 8).
         task: goal task of the scene (None: its first).
         compose: second task, OR-composed with the goal (None: the scene's next one).
-        K: sampled controls per macro-step (``resample`` / ``greedy``).
+        n_candidates: sampled controls per macro-step (``resample`` / ``greedy`` / ``receding``).
         max_steps: macro-step limit per episode.
         composed_executor: executor of the composed goal (any but ``random``).
         nthread: rollout threads.
@@ -88,7 +84,6 @@ class DemoConfig:
         subtasks: NMF rank of the subtasks distilled from the full task basis (None: the scene's; 0: none).
         video: render MP4/GIF videos.
         cache: read and write the graph cache.
-        quiet: silence progress bars.
         hold_seconds: length of each reach-and-hold episode (reachers; quick: a third).
     """
 
@@ -97,7 +92,7 @@ class DemoConfig:
     episodes: int | None = None
     task: str | None = None
     compose: str | None = None
-    K: int = 32
+    n_candidates: int = 32
     max_steps: int = 100
     composed_executor: str = "target"
     nthread: int | None = None
@@ -108,12 +103,11 @@ class DemoConfig:
     subtasks: int | None = None
     video: bool = True
     cache: bool = True
-    quiet: bool | None = None
     hold_seconds: float = 4.0
 
     def __post_init__(self) -> None:
         for key, lo, none_ok in (
-            ("seed", 0, False), ("episodes", 1, True), ("K", 1, False), ("max_steps", 1, False),
+            ("seed", 0, False), ("episodes", 1, True), ("n_candidates", 1, False), ("max_steps", 1, False),
             ("nthread", 0, True), ("samples", 1, True), ("subtasks", 0, True),
         ):  # fmt: skip
             v = getattr(self, key)
@@ -145,11 +139,11 @@ class DemoConfig:
         """The config of parsed :func:`add_arguments` flags (``ValueError`` names a bad one)."""
         return cls(
             quick=args.quick, seed=args.seed, episodes=args.episodes, task=args.task, compose=args.compose,
-            K=args.K, max_steps=args.max_steps, composed_executor=args.composed_executor, nthread=args.nthread,
+            n_candidates=args.n_candidates, max_steps=args.max_steps, composed_executor=args.composed_executor, nthread=args.nthread,
             backend=Backend.from_args(args),
             cells=None if args.cells is None else _cells(args.cells),
             samples=args.samples, solver=args.solver, subtasks=args.subtasks, video=not args.no_video,
-            cache=not args.no_cache, quiet=args.quiet, hold_seconds=args.hold_seconds,
+            cache=not args.no_cache, hold_seconds=args.hold_seconds,
         )  # fmt: skip
 
     @property
@@ -186,7 +180,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--compose", default=None, help="second task, OR-composed with the goal (default its second)"
     )
-    p.add_argument("--K", type=int, default=32, help="sampled controls per macro-step for resample/greedy")
+    p.add_argument(
+        "--n-candidates", type=int, default=32, help="sampled controls per macro-step for resample/greedy"
+    )
     p.add_argument("--max-steps", type=int, default=100, help="macro-step limit per episode")
     p.add_argument("--composed-executor", default="target", help="executor for the composed goal")
     p.add_argument("--cells", default=None, help="grid override, e.g. 24,24,24 (default the scene's)")
@@ -242,11 +238,28 @@ def written_files(out: str | os.PathLike, summary: dict) -> list[Path]:
     return [out / n for n in names] + [out / "summary.json"]
 
 
+@contextlib.contextmanager
+def _quiet(quiet: bool | None) -> Iterator[None]:
+    """Progress bars off while the block runs when ``quiet`` (the ``--quiet`` flag), as under ``HLMDP_QUIET=1``."""
+    before = os.environ.get("HLMDP_QUIET")
+    if quiet:
+        os.environ["HLMDP_QUIET"] = "1"
+    try:
+        yield
+    finally:
+        if quiet:
+            if before is None:
+                os.environ.pop("HLMDP_QUIET", None)
+            else:
+                os.environ["HLMDP_QUIET"] = before
+
+
 def main(args: argparse.Namespace) -> int:
     try:
         cfg = DemoConfig.from_args(args)
         check(args.scene, args.out, cfg)
-        summary = run_demo(args.scene, args.out, cfg)
+        with _quiet(args.quiet):
+            summary = run_demo(args.scene, args.out, cfg)
     except (ValueError, TypeError, OSError) as err:  # incl. a divergent scene and a lock timeout
         print(f"hlmdp demo: {err}", file=sys.stderr)
         return 2
@@ -312,13 +325,12 @@ def run_demo(
     task, compose = _tasks(sc, cfg)
     out = output_dir(out, what="output folder")
     graph = discretise(
-        scene_name, cache=cfg.cache, nthread=cfg.nthread, quiet=cfg.quiet, backend=cfg.backend,
-        **_overrides(sc, cfg),
-    )  # fmt: skip
+        scene_name, cache=cfg.cache, nthread=cfg.nthread, backend=cfg.backend, **_overrides(sc, cfg)
+    )
     r1, r2 = sc.tasks[task], sc.tasks[compose]
     plan = _solve(graph, r1, r2, (task, compose), cfg.solver)
     runs = _execute_all(graph, plan, r1, r2, cfg)
-    hold = _reach_and_hold(graph, plan["z1"], r1, cfg) if "reacher" in sc.tags else None
+    hold = _reach_and_hold(graph, plan["task1"], r1, cfg) if "reacher" in sc.tags else None
     k = sc.subtasks if cfg.subtasks is None else cfg.subtasks
     sub = _subtasks(graph, sc, k, out, seed=cfg.seed) if k > 0 else None
     goal_run = runs["greedy"] if hold is None else hold["episodes"]
@@ -399,35 +411,38 @@ def _solve(graph: CellGraph, r1: Any, r2: Any, names: tuple[str, str], solver: s
     return {
         "cells1": cells1, "cells2": cells2, "z1": Z[:, 0], "z_or": comp.z, "comp": comp, "comp_err": comp_err,
         "method": method, "solve_s": solve_s, "resolve_s": resolve_s, "residual": residual,
+        "task1": Desirability.from_z(lm, Z[:, 0]), "task_or": Desirability.from_z(lm, comp.z),
     }  # fmt: skip
 
 
 def _execute_all(graph: CellGraph, plan: dict, r1: Any, r2: Any, cfg: DemoConfig) -> dict[str, Any]:
     """Every executor on the goal and ``cfg.composed_executor`` on the OR of both goals, each from its own
     seed stream; with the graph's predicted macro-steps."""
-    E, z1, z_or = cfg.n_episodes, plan["z1"], plan["z_or"]
+    E, task1, task_or = cfg.n_episodes, plan["task1"], plan["task_or"]
     s_starts, s_comp, *s_exec = np.random.SeedSequence(cfg.seed).spawn(2 + len(EXECUTORS) + 1)
     starts = random_starts(graph, E, exclude=r1, seed=np.random.default_rng(s_starts))
     starts_c = _starts_outside(graph, E, [r1, r2], np.random.default_rng(s_comp))
     start_cells = graph.locate(starts)
-    pred_u = float(np.mean(predicted_steps(graph, z1, plan["cells1"], start_cells)))
-    pred_p = float(np.mean(predicted_steps(graph, None, plan["cells1"], start_cells)))
+    pred_u = float(np.mean(graph.predicted_steps(task1, plan["cells1"], start_cells)))
+    pred_p = float(np.mean(graph.predicted_steps(None, plan["cells1"], start_cells)))
     both = np.union1d(plan["cells1"], plan["cells2"])
-    pred_c = float(np.mean(predicted_steps(graph, z_or, both, graph.locate(starts_c))))
+    pred_c = float(np.mean(graph.predicted_steps(task_or, both, graph.locate(starts_c))))
 
-    kw = dict(K=cfg.K, max_steps=cfg.max_steps, nthread=cfg.nthread, quiet=cfg.quiet)
+    kw = dict(max_steps=cfg.max_steps, nthread=cfg.nthread)
     record = 0 if not cfg.video else (1 if cfg.quick else 2)
     runs: dict[str, Any] = {"metrics": {}, "execute_s": {}}
     for i, ex in enumerate(EXECUTORS):
         t0 = time.perf_counter()
-        ep = execute(graph, None if ex == "random" else z1, r1, starts, ex, seed=np.random.default_rng(s_exec[i]),
-                     record=record if ex in ("greedy", "random") else 0, **kw)  # fmt: skip
+        ep = execute(graph, None if ex == "random" else task1, r1, starts, ExecutorOptions(ex, cfg.n_candidates),
+                     seed=np.random.default_rng(s_exec[i]), record=record if ex in ("greedy", "random") else 0,
+                     **kw)  # fmt: skip
         runs["execute_s"][ex] = time.perf_counter() - t0
         runs[ex] = ep
         runs["metrics"][ex] = {**ep.metrics(), "predicted_steps": pred_p if ex == "random" else pred_u}
     t0 = time.perf_counter()
-    ep_c = execute(graph, z_or, _AnyRegion([r1, r2]), starts_c, cfg.composed_executor,
-                   seed=np.random.default_rng(s_exec[-1]), record=record, **kw)  # fmt: skip
+    ep_c = execute(graph, task_or, _AnyRegion([r1, r2]), starts_c,
+                   ExecutorOptions(cfg.composed_executor, cfg.n_candidates), seed=np.random.default_rng(s_exec[-1]),
+                   record=record, **kw)  # fmt: skip
     runs["execute_s"]["composed"] = time.perf_counter() - t0
     runs["composed"] = ep_c
     runs["composed_metrics"] = {
@@ -444,8 +459,8 @@ class _Recorded:
     trajectories: list[np.ndarray]
 
 
-def _reach_and_hold(graph: CellGraph, z: np.ndarray, region: Any, cfg: DemoConfig) -> dict[str, Any]:
-    """Reach with ``receding`` and hold with :class:`LocalHold`, physics step by physics step (module step 5).
+def _reach_and_hold(graph: CellGraph, task: Desirability, region: Any, cfg: DemoConfig) -> dict[str, Any]:
+    """Reach with ``receding`` and hold with :class:`JacobianPD`, physics step by physics step (module step 5).
 
     Every episode starts at rest at a random start outside the goal and runs ``hold_seconds``; while the
     fingertip is within the hand-off radius of the target centre the local hold acts, elsewhere the
@@ -459,7 +474,8 @@ def _reach_and_hold(graph: CellGraph, z: np.ndarray, region: Any, cfg: DemoConfi
     ss_starts, ss_exec = np.random.SeedSequence([cfg.seed, 13]).spawn(2)
     starts = random_starts(graph, E, exclude=region, seed=np.random.default_rng(ss_starts))
     rng = np.random.default_rng(ss_exec)
-    local = LocalHold(model, **LOCAL_HOLD["reacher"])
+    local = JacobianPD.of(model, PD_GAINS["reacher"])
+    options = ExecutorOptions("receding", cfg.n_candidates)
     target = np.asarray(region.pos, dtype=np.float64)
     hold_every = graph.settings.hold
     record = 0 if not cfg.video else (1 if cfg.quick else 2)
@@ -478,7 +494,7 @@ def _reach_and_hold(graph: CellGraph, z: np.ndarray, region: Any, cfg: DemoConfi
                 else:
                     if k % hold_every == 0:
                         state = sim.states_at(d.qpos[None].copy(), d.qvel[None].copy())
-                        ctrl = choose_controls(graph, z, state, "receding", rng=rng, sim=sim, K=cfg.K)[0][0]
+                        ctrl = choose_controls(graph, task, state, options, rng=rng, sim=sim)[0][0]
                     k += 1
                 d.ctrl[:] = ctrl
                 mujoco.mj_step(model, d)
@@ -551,7 +567,7 @@ def _summary(
         "episodes": cfg.n_episodes,
         "seeds": {"demo": cfg.seed, "graph": st.seed},
         "settings": {
-            "K": cfg.K,
+            "K": cfg.n_candidates,
             "max_steps": cfg.max_steps,
             "quick": cfg.quick,
             "macro_step_s": _macro_s(graph),

@@ -1,114 +1,69 @@
 """Rollout-sampled LMDP graphs over a grid of cells in joint space: build or load one.
 
-:func:`build_graph` loads a graph from the disk cache (:mod:`hlmdp.mujoco.cache`) or samples it: the
-free cells of the grid (:mod:`hlmdp.mujoco.grid`) are sampled in chunks of macro-steps
-(:mod:`hlmdp.mujoco.sampling`, stepped by :mod:`hlmdp.mujoco.simulator`) mapped with
+:func:`build_graph` compiles the model once into its cell space (:mod:`hlmdp.mujoco.cells`), then loads the
+graph from the disk cache (:mod:`hlmdp.mujoco.cache`) or samples it: the free cells are sampled in chunks
+of macro-steps (:mod:`hlmdp.mujoco.sampling`, stepped by :mod:`hlmdp.mujoco.simulator`) mapped with
 :func:`hlmdp.parallel.map` on any backend, and the counts become a shadow-boundary LMDP
 (:mod:`hlmdp.mujoco.graph`). :func:`discretise` does it for a registered scene (:mod:`hlmdp.mujoco.scenes`).
-
-This module also re-exports the names of those modules that were defined here before they were split.
 """
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import os
 import time
 import warnings
 from pathlib import Path
-from typing import Any
 
 from hlmdp import parallel
 from hlmdp.mujoco.cache import (
-    FORMAT_VERSION,
     build_lock,
-    cache_dir,
-    cache_key,
     cache_path,
+    canonical_key,
     check_name,
     clean_temp_files,
     load_graph,
     save_graph,
 )
+from hlmdp.mujoco.cells import CellSpace
 from hlmdp.mujoco.graph import CellGraph, assemble, sample_and_count
-from hlmdp.mujoco.grid import Grid, Settings
-from hlmdp.mujoco.mjcf import compile_xml, compiled_xml, read_file
-from hlmdp.mujoco.sampling import (
-    DRIFT_SAMPLES,
-    DRIFT_STEPS,
-    DRIFT_TOL,
-    RNG_SCHEME,
-    DivergenceError,
-    DriftWarning,
-    SampleChunk,
-    check_model,
-    chunk_seed,
-    chunks,
-    layout,
-    sample_chunk,
-)
+from hlmdp.mujoco.grid import GridSettings
+from hlmdp.mujoco.mjcf import compile_spec, read_file
+from hlmdp.mujoco.sampling import DivergenceError, chunks
 from hlmdp.mujoco.scenes import read_model
 from hlmdp.mujoco.scenes import scene as get_scene
-from hlmdp.mujoco.simulator import CHUNK, Simulator
 from hlmdp.parallel import Backend
 from hlmdp.utils import mujoco_threads
 
-__all__ = [
-    "CHUNK",
-    "DRIFT_SAMPLES",
-    "DRIFT_STEPS",
-    "DRIFT_TOL",
-    "FORMAT_VERSION",
-    "RNG_SCHEME",
-    "CellGraph",
-    "DivergenceError",
-    "DriftWarning",
-    "Grid",
-    "SampleChunk",
-    "Settings",
-    "Simulator",
-    "build_graph",
-    "cache_dir",
-    "cache_key",
-    "chunk_seed",
-    "chunks",
-    "compiled_xml",
-    "discretise",
-    "sample_chunk",
-]
+__all__ = ["build_graph", "discretise"]
 
 
 def build_graph(
     xml: str | os.PathLike,
-    settings: Settings,
+    settings: GridSettings,
     *,
     name: str = "scene",
     cache: bool = True,
     nthread: int | None = None,
-    quiet: bool | None = None,
     backend: str | Backend = "serial",
-    workers: int | None = None,
-    address: str | None = None,
 ) -> CellGraph:
     """Sample (or load from the cache) the cell graph of a model.
 
-    The sampling is split into :class:`~hlmdp.mujoco.sampling.SampleChunk` s of ``settings.chunk`` free
-    cells mapped with :func:`hlmdp.parallel.map`; the graph is identical, bit for bit, for every backend
-    and worker count.
+    The model is compiled once (:func:`hlmdp.mujoco.mjcf.compile_spec`: the model and the canonical XML of
+    the cache key) into its :class:`~hlmdp.mujoco.cells.CellSpace`, which the graph keeps. The sampling is
+    split into :class:`~hlmdp.mujoco.sampling.SampleChunk` s of ``settings.chunk`` free cells mapped with
+    :func:`hlmdp.parallel.map`; the graph is identical, bit for bit, for every backend and worker count.
 
     Args:
         xml: self-contained MJCF XML (e.g. ``read_model(scene, render=False)`` or an inline string), or the
             ``pathlib.Path`` of an MJCF file (read with its includes, without rendering-only decoration).
-        settings: the discretisation :class:`~hlmdp.mujoco.grid.Settings`.
+        settings: the discretisation :class:`~hlmdp.mujoco.grid.GridSettings`.
         name: scene name (cache file name and LMDP name): a plain file name, no ``/``.
         cache: read and write the on-disk cache.
         nthread: rollout threads per chunk on the serial backend (default
             :func:`hlmdp.utils.mujoco_threads`; parallel workers use one each). The graph does not depend on it.
-        quiet: silence the progress bar.
-        backend: a :class:`hlmdp.parallel.Backend`, or its kind (``"serial"``, the default, ``"process"``,
-            ``"ray"`` or ``"dask"``) with ``workers`` and ``address`` beside it.
-        workers: worker count for the parallel backends (default all cores / the cluster's).
-        address: ray/dask cluster address (``"ray://host:10001"``, ``"tcp://host:8786"``); None: a local one.
+        backend: where the sampling chunks run: a :class:`hlmdp.parallel.Backend` or its kind
+            (``"serial"``, the default, ``"process"``, ``"ray"`` or ``"dask"``).
 
     Returns:
         A :class:`~hlmdp.mujoco.graph.CellGraph` (``report["build_s"]`` is the sampling time).
@@ -126,56 +81,59 @@ def build_graph(
             f"xml must be MJCF text (str) or a pathlib.Path of an MJCF file, got {type(xml).__name__}"
         )
     check_name(name)
-    if not isinstance(settings, Settings):
-        raise TypeError(f"settings must be a hlmdp.mujoco.discretise.Settings, got {type(settings).__name__}")
-    where = Backend.of(backend, workers, address)  # validated before the cache lock
+    if not isinstance(settings, GridSettings):
+        raise TypeError(f"settings must be a hlmdp.mujoco.grid.GridSettings, got {type(settings).__name__}")
+    where = Backend.of(backend)  # validated before the cache lock
     t0 = time.perf_counter()
-    check_model(compile_xml(xml, source=f"{name} XML"), settings)
-    key = cache_key(xml, settings)
+    model, compiled = compile_spec(xml, source=f"{name} XML")
+    space = CellSpace(model, settings)
+    key = canonical_key(compiled, settings)
+    if not cache:
+        g = _sample_graph(space, xml, name=name, key=key, nthread=nthread, where=where)
+        g.report["build_s"] = time.perf_counter() - t0
+        return g
+    return _cached_graph(space, xml, name=name, key=key, nthread=nthread, where=where, t0=t0)
+
+
+def _cached_graph(
+    space: CellSpace, xml: str, *, name: str, key: str, nthread: int | None, where: Backend, t0: float
+) -> CellGraph:
+    """The graph from the disk cache, or sampled and saved there (timings since ``t0`` in its report)."""
     path = cache_path(name, key)
     # One builder per graph on this machine: a concurrent build of the same graph (e.g. seeds of an
     # experiment on a process pool) waits for it and then loads the cached file.
-    with build_lock(path) if cache else contextlib.nullcontext():
-        if cache:
-            clean_temp_files(path)  # of saves a killed builder left behind
-        if cache and path.exists():
+    with build_lock(path):
+        clean_temp_files(path)  # of saves a killed builder left behind
+        if path.exists():
             try:
-                g = load_graph(path, key, settings, xml, name)
+                g = load_graph(path, key, space, xml, name)
                 g.report["load_s"] = time.perf_counter() - t0
                 return g
             except Exception as err:  # corrupt or stale: rebuild, never trust it
-                warnings.warn(f"graph cache {path} is unusable ({err}); rebuilding", stacklevel=2)
-        g = _sample_graph(xml, settings, name=name, key=key, nthread=nthread, quiet=quiet, where=where)
+                warnings.warn(f"graph cache {path} is unusable ({err}); rebuilding", stacklevel=3)
+        g = _sample_graph(space, xml, name=name, key=key, nthread=nthread, where=where)
         g.report["build_s"] = time.perf_counter() - t0
-        if cache:
-            save_graph(path, g)
+        save_graph(path, g)
         return g
 
 
 def _sample_graph(
-    xml: str,
-    settings: Settings,
-    *,
-    name: str,
-    key: str,
-    nthread: int | None,
-    quiet: bool | None,
-    where: Backend,
+    space: CellSpace, xml: str, *, name: str, key: str, nthread: int | None, where: Backend
 ) -> CellGraph:
     """Sample every free cell's macro-steps on ``where`` and assemble the graph (with timings in its report)."""
-    index = layout(xml, settings).index
-    n = int((index >= 0).sum())
-    if n == 0:
+    if space.n == 0:
         raise ValueError(f"{name}: every cell of the grid is blocked by walls")
     serial = where.kind == "serial"
-    work = chunks(xml, settings, n, nthread=nthread if serial else None)
+    work = chunks(xml, space.settings, space.n, nthread=nthread if serial else None)
+    # In this process the chunks share the build's cell space; workers compile their own, once each.
+    fn = functools.partial(sample_and_count, space=space) if serial else sample_and_count
     t_sample = time.perf_counter()
     try:
-        parts = parallel.map(sample_and_count, work, backend=where, quiet=quiet, desc=f"sampling {name}")
+        parts = parallel.map(fn, work, backend=where, desc=f"sampling {name}")
     except DivergenceError as err:  # raised in a worker, which does not know the scene's name
         raise DivergenceError(f"{name}: {err}") from None
     sampling_s = time.perf_counter() - t_sample
-    g = assemble(parts, settings=settings, index=index, xml=xml, name=name, key=key)
+    g = assemble(parts, space=space, xml=xml, name=name, key=key)
     g.report.update(
         sampling_s=sampling_s,
         steps_per_s=g.report["physics_steps"] / max(sampling_s, 1e-9),
@@ -191,21 +149,18 @@ def discretise(
     *,
     cache: bool = True,
     nthread: int | None = None,
-    quiet: bool | None = None,
     backend: str | Backend = "serial",
-    workers: int | None = None,
-    address: str | None = None,
-    **overrides: Any,
+    **overrides: object,
 ) -> CellGraph:
     """The cell graph of a registered scene (:data:`hlmdp.mujoco.scenes.SCENES`), with setting overrides.
 
-    ``backend`` (a :class:`hlmdp.parallel.Backend`, or its kind with ``workers`` and ``address``) chooses
-    where the sampling chunks run (:func:`build_graph`).
+    ``backend`` (a :class:`hlmdp.parallel.Backend` or its kind) chooses where the sampling chunks run
+    (:func:`build_graph`).
 
     Example:
         >>> g = discretise("point_mass_four_rooms", samples=32)  # doctest: +SKIP
         >>> g = discretise("reacher3", backend=Backend("process", workers=2))  # doctest: +SKIP
-        >>> z = g.lmdp.solve(g.region_goal(scene("point_mass_four_rooms").tasks["corner"]))  # doctest: +SKIP
+        >>> task = g.solve(scene("point_mass_four_rooms").tasks["corner"])  # doctest: +SKIP
     """
     return build_graph(
         read_model(scene, render=False),
@@ -213,6 +168,5 @@ def discretise(
         name=scene,
         cache=cache,
         nthread=nthread,
-        quiet=quiet,
-        backend=Backend.of(backend, workers, address),
+        backend=backend,
     )

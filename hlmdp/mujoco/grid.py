@@ -1,24 +1,25 @@
 """The grid of cells over a scene's joint space and the discretisation settings that define it.
 
 A scene's ``qpos`` (slide positions, hinge angles) is cut into a row-major grid of cells; unlimited hinges
-wrap. :class:`Settings` holds the grid and the macro-step (all of it enters the graph's cache key),
-:class:`Grid` maps points to cells and back, and :func:`locate` maps true positions to interior states,
-remapping a point inside a blocked cell to the nearest free one.
+wrap. :class:`GridSettings` holds the grid and the macro-step (all of it enters the graph's cache key) and
+:class:`Grid` maps points to cells and back (the geometry only: which cells are free, and the interior
+states of the free ones, are the :class:`hlmdp.mujoco.cells.CellSpace` of a model on the grid).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-__all__ = ["Grid", "Settings", "check_count", "locate"]
+from hlmdp.utils import check_count
+
+__all__ = ["Grid", "GridSettings"]
 
 
 @dataclass(frozen=True)
-class Settings:
+class GridSettings:
     """Discretisation settings (all of them enter the cache key).
 
     Attributes:
@@ -74,7 +75,7 @@ class Settings:
         self._set("walls", bool(self.walls))
         self._set("seed", int(self.seed))
 
-    def _set(self, name: str, value: Any) -> None:
+    def _set(self, name: str, value: object) -> None:
         object.__setattr__(self, name, value)  # normalising the fields of a frozen dataclass
 
     def _grid_fields(self) -> tuple[tuple[int, ...], tuple[float, ...], tuple[float, ...], tuple[bool, ...]]:
@@ -102,21 +103,14 @@ class Settings:
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 
-    def replace(self, **changes: Any) -> Settings:
+    def replace(self, **changes: object) -> GridSettings:
         return dataclasses.replace(self, **changes)
-
-
-def check_count(name: str, value: Any, least: int) -> int:
-    """``value`` as an int, or ``ValueError`` unless it is an integer (not a bool) ``>= least``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
-        raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
-    return int(value)
 
 
 class Grid:
     """Row-major grid of cells over ``qpos``: multi-index ``(d,)`` <-> flat index, wrapping where asked."""
 
-    def __init__(self, settings: Settings) -> None:
+    def __init__(self, settings: GridSettings) -> None:
         self.cells = np.array(settings.cells, dtype=np.int64)
         self.lo = np.array(settings.lo)
         self.hi = np.array(settings.hi)
@@ -155,50 +149,3 @@ class Grid:
         dx = np.asarray(a, dtype=np.float64) - b
         period = self.hi - self.lo
         return np.where(self.wrap, (dx + period / 2) % period - period / 2, dx)
-
-
-def locate(grid: Grid, index: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Interior states of points ``x`` ``(E, d)``: ``(cell, in_wall, outside)``, each ``(E,)``.
-
-    ``index`` ``(n_all,)`` is the interior state of every grid cell (-1 for a blocked cell). A point in a
-    blocked cell (soft contacts let the mass sink into a wall band) goes to the nearest free cell and is
-    flagged ``in_wall``; a point beyond a limited joint's bounds is clipped to the edge cell and flagged
-    ``outside``.
-    """
-    multi, outside = grid.multi(x)
-    cell = index[grid.flat(multi)]
-    in_wall = cell < 0
-    if in_wall.any():
-        k = np.flatnonzero(in_wall)
-        cell[k] = _nearest_free(grid, index, multi[k], x[k])
-    return cell, in_wall, outside
-
-
-def _nearest_free(grid: Grid, index: np.ndarray, multi: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Interior states nearest the points ``x`` ``(k, d)`` that lie in blocked cells ``multi`` ``(k, d)``.
-
-    First among the ``3**d`` neighbouring cells (distance from the point to the cell's box, in cell
-    widths); a point deep inside a thick wall, with no free neighbour, goes to the nearest free centre.
-    """
-    offs = np.array(np.meshgrid(*[[-1, 0, 1]] * grid.d, indexing="ij")).reshape(grid.d, -1).T
-    cand = multi[:, None, :] + offs[None]  # (k, 3**d, d), unwrapped
-    wrapped = np.where(grid.wrap, np.mod(cand, grid.cells), cand)
-    ok = np.all((wrapped >= 0) & (wrapped < grid.cells), axis=2)
-    flat = np.where(
-        ok, grid.flat(np.clip(wrapped, 0, grid.cells - 1).reshape(-1, grid.d)).reshape(ok.shape), 0
-    )
-    ok &= index[flat] >= 0
-    lo = grid.cell_lo(cand)
-    p = grid.lo + np.where(grid.wrap, np.mod(x - grid.lo, grid.hi - grid.lo), x - grid.lo)
-    gap = np.maximum(np.maximum(lo - p[:, None, :], p[:, None, :] - (lo + grid.width)), 0)
-    dist = np.where(ok, np.linalg.norm(gap / grid.width, axis=2), np.inf)
-    best = np.argmin(dist, axis=1)
-    rows = np.arange(len(x))
-    found = np.isfinite(dist[rows, best])
-    cell = np.where(found, index[flat[rows, best]], -1)
-    if not found.all():
-        free = np.flatnonzero(index >= 0)
-        centres = grid.centre(grid.unflat(free))
-        dd = np.linalg.norm(grid.delta(x[~found, None, :], centres[None]) / grid.width, axis=2)
-        cell[~found] = index[free[np.argmin(dd, axis=1)]]
-    return cell

@@ -10,17 +10,26 @@ The inlining keeps the source text of every element. ``mujoco.MjSpec`` resolves 
 degrees, come back as radians like ``2.79253``), so a model compiled from that text differs from the
 scene in its last bits, and so would the sampled graphs. :func:`compiled_xml` still uses ``MjSpec.to_xml``
 where a canonical text is all that is needed: the cache key, which comments and formatting must not change.
+:func:`compile_spec` compiles once through ``MjSpec`` and gives both the model and that canonical text (the
+model is the one ``MjModel.from_xml_string`` compiles, bit for bit).
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Any
 
 import mujoco
 
-__all__ = ["MJCF_DIR", "RENDER_ONLY_INCLUDES", "compile_xml", "compiled_xml", "read_file", "resolve_xml"]
+__all__ = [
+    "MJCF_DIR",
+    "RENDER_ONLY_INCLUDES",
+    "compile_spec",
+    "compile_xml",
+    "compiled_xml",
+    "read_file",
+    "resolve_xml",
+]
 
 MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf"
 # Includes that only decorate rendering; resolve_xml(render=False) leaves them out of the sampling model.
@@ -85,24 +94,38 @@ def read_file(path: str | Path, *, render: bool = True) -> str:
     return resolve_xml(path.read_text(), path.parent, render=render, source=str(path))
 
 
-def compile_xml(text: str, source: str = "MJCF string") -> Any:
-    """``mujoco.MjModel.from_xml_string`` with the compiler's message turned into a ``ValueError``
-    (``TypeError`` unless ``text`` is a str: a file path goes through :func:`read_file`)."""
+def _check_text(text: object, source: str) -> str:
     if not isinstance(text, str):
         raise TypeError(
             f"the {source} must be MJCF text (str), got {type(text).__name__}; read a file with read_file(path)"
         )
+    return text
+
+
+def compile_xml(text: str, source: str = "MJCF string") -> mujoco.MjModel:
+    """``mujoco.MjModel.from_xml_string`` with the compiler's message turned into a ``ValueError``
+    (``TypeError`` unless ``text`` is a str: a file path goes through :func:`read_file`)."""
+    _check_text(text, source)
     try:
         return mujoco.MjModel.from_xml_string(text)
     except ValueError as err:
         raise ValueError(f"MuJoCo could not compile the {source}: {err}") from None
 
 
+def compile_spec(text: str, source: str = "MJCF string") -> tuple[mujoco.MjModel, str]:
+    """One compile of ``text`` through ``mujoco.MjSpec``: the model and its canonical XML (:func:`compiled_xml`).
+
+    Errors as :func:`compile_xml`.
+    """
+    _check_text(text, source)
+    try:
+        spec = mujoco.MjSpec.from_string(text)
+        model = spec.compile()
+    except ValueError as err:
+        raise ValueError(f"MuJoCo could not compile the {source}: {err}") from None
+    return model, spec.to_xml()
+
+
 def compiled_xml(xml: str) -> str:
     """The compiled model's XML (``MjSpec.to_xml``): comments and formatting do not change it."""
-    try:
-        spec = mujoco.MjSpec.from_string(xml)
-        spec.compile()
-        return spec.to_xml()
-    except ValueError as err:
-        raise ValueError(f"MuJoCo could not compile the scene XML: {err}") from None
+    return compile_spec(xml, "scene XML")[1]

@@ -11,13 +11,18 @@ from __future__ import annotations
 import copy
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-from hlmdp.mujoco.scenes import fingertip
+from hlmdp.mujoco.graph import CellGraph
+from hlmdp.mujoco.scenes import Region, fingertip
 from hlmdp.utils import atomic_path, save_figure
+
+if TYPE_CHECKING:  # matplotlib is heavy: imported only by code that plots
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = [
     "QUALITATIVE_CMAPS",
@@ -58,7 +63,7 @@ def _colours(values: np.ndarray, cmap: str = "viridis", log: bool = True) -> np.
     return np.asarray(colormaps[cmap](t))
 
 
-def floor_heat_model(xml: str, graph: Any, values: np.ndarray, *, upscale: int = 8) -> Any:
+def floor_heat_model(xml: str, graph: CellGraph, values: np.ndarray, *, upscale: int = 8) -> mujoco.MjModel:
     """Compile ``xml`` with a per-cell heat-map of ``values`` ``(n,)`` as a texture just above the floor.
 
     The heat-map is a 2-D texture (log10 colour scale, blocked cells grey) on a non-colliding plane that
@@ -100,7 +105,7 @@ def floor_heat_model(xml: str, graph: Any, values: np.ndarray, *, upscale: int =
 
 
 def render_frames(
-    model: Any,
+    model: mujoco.MjModel,
     qpos: np.ndarray,
     *,
     width: int = 320,
@@ -153,7 +158,7 @@ def render_frames(
     return out
 
 
-def _copy_with_target(model: Any, name: str, xy: np.ndarray) -> Any:
+def _copy_with_target(model: mujoco.MjModel, name: str, xy: np.ndarray) -> mujoco.MjModel:
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
     if g < 0:
         raise ValueError(f"model has no geom {name!r} to place the target")
@@ -221,7 +226,7 @@ def _category_colours(labels: np.ndarray, cmap: str) -> dict[int, tuple]:
     return {int(j): matplotlib.colors.to_rgba(colours[int(j) % len(colours)]) for j in np.unique(labels)}
 
 
-def _legend_below(ax: Any, handles: list, *, title: str | None = None, dark: bool = False) -> None:
+def _legend_below(ax: Axes, handles: list, *, title: str | None = None, dark: bool = False) -> None:
     """A legend under the axes (never over the data); a grey frame so white trajectories stay visible."""
     if not handles:
         return
@@ -239,7 +244,7 @@ def _legend_below(ax: Any, handles: list, *, title: str | None = None, dark: boo
     )
 
 
-def _region_handles(regions: list[Any] | None, kind: str) -> list:
+def _region_handles(regions: list[Region] | None, kind: str) -> list:
     from matplotlib.patches import Patch  # matplotlib is heavy: loaded only by code that plots
 
     names = [getattr(r, "label", "") for r in regions or [] if hasattr(r, kind)]
@@ -253,13 +258,47 @@ def _region_handles(regions: list[Any] | None, kind: str) -> list:
     return [Patch(facecolor="none", edgecolor="red", lw=1.5, label=text)]
 
 
+def _draw_cells(
+    fig: Figure, ax: Axes, graph: CellGraph, v: np.ndarray, *, log: bool, label: str, cmap: str
+) -> tuple[list, str | None]:
+    """Per-cell values ``v`` ``(n,)`` drawn over the 2-D grid (walls grey): categories with a legend entry
+    each, else a colour scale with a colour bar. Returns the legend handles and the legend's title."""
+    import matplotlib
+    from matplotlib.patches import Patch
+
+    grid = graph.grid
+    extent = (grid.lo[0], grid.hi[0], grid.lo[1], grid.hi[1])
+    walls = graph.flat.size < grid.n_all
+    if _is_categorical(v, cmap, log):
+        colours = _category_colours(v, cmap)
+        rgba = np.tile(matplotlib.colors.to_rgba(_WALL_GREY), (grid.n_all, 1))
+        rgba[graph.flat] = [colours[int(j)] for j in v]
+        rgba = rgba.reshape((*tuple(grid.cells), 4)).transpose(1, 0, 2)  # rows = second coordinate
+        ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest")
+        handles = [Patch(color=c, label=str(j)) for j, c in colours.items()]
+        if walls:
+            handles.append(Patch(color=_WALL_GREY, label="wall / blocked"))
+        return handles, label
+    img = np.full(grid.n_all, np.nan)
+    if log:
+        pos = v > 0
+        img[graph.flat] = np.log10(np.where(pos, v, np.min(v[pos]) if pos.any() else 1.0))
+    else:
+        img[graph.flat] = v
+    img = img.reshape(tuple(grid.cells)).T  # rows = second coordinate
+    cm = matplotlib.colormaps[cmap].with_extremes(bad=_WALL_GREY)
+    im = ax.imshow(img, origin="lower", extent=extent, cmap=cm, interpolation="nearest")
+    fig.colorbar(im, ax=ax, label=label + (" (grey: wall / blocked)" if walls else ""))
+    return [], None
+
+
 def heatmap_png(
-    graph: Any,
+    graph: CellGraph,
     values: np.ndarray,
     path: str | os.PathLike,
     *,
     title: str = "",
-    regions: list[Any] | None = None,
+    regions: list[Region] | None = None,
     trajectories: list[np.ndarray] | None = None,
     log: bool = True,
     label: str = "log10 z",
@@ -287,35 +326,9 @@ def heatmap_png(
     if v.shape != (graph.n,):
         raise ValueError(f"values must have shape (n={graph.n},), got {v.shape}")
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
 
     fig, ax = plt.subplots(figsize=(5.2, 4.4), dpi=110)
-    extent = (grid.lo[0], grid.hi[0], grid.lo[1], grid.hi[1])
-    handles: list = []
-    if _is_categorical(v, cmap, log):
-        colours = _category_colours(v, cmap)
-        rgba = np.tile(matplotlib.colors.to_rgba(_WALL_GREY), (grid.n_all, 1))
-        rgba[graph.flat] = [colours[int(j)] for j in v]
-        rgba = rgba.reshape((*tuple(grid.cells), 4)).transpose(1, 0, 2)  # rows = second coordinate
-        ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest")
-        handles += [Patch(color=c, label=str(j)) for j, c in colours.items()]
-        if graph.flat.size < grid.n_all:
-            handles.append(Patch(color=_WALL_GREY, label="wall / blocked"))
-        legend_title: str | None = label
-    else:
-        img = np.full(grid.n_all, np.nan)
-        if log:
-            pos = v > 0
-            img[graph.flat] = np.log10(np.where(pos, v, np.min(v[pos]) if pos.any() else 1.0))
-        else:
-            img[graph.flat] = v
-        img = img.reshape(tuple(grid.cells)).T  # rows = second coordinate
-        cm = matplotlib.colormaps[cmap].with_extremes(bad=_WALL_GREY)
-        im = ax.imshow(img, origin="lower", extent=extent, cmap=cm, interpolation="nearest")
-        fig.colorbar(
-            im, ax=ax, label=label + (" (grey: wall / blocked)" if graph.flat.size < grid.n_all else "")
-        )
-        legend_title = None
+    handles, legend_title = _draw_cells(fig, ax, graph, v, log=log, label=label, cmap=cmap)
     for r in regions or []:
         if hasattr(r, "lo"):
             ax.add_patch(Rectangle(r.lo, r.hi[0] - r.lo[0], r.hi[1] - r.lo[1], fill=False, ec="red", lw=1.5))
@@ -337,11 +350,11 @@ def heatmap_png(
 
 
 def workspace_png(
-    graph: Any,
+    graph: CellGraph,
     values: np.ndarray,
     path: str | os.PathLike,
     *,
-    regions: list[Any] | None = None,
+    regions: list[Region] | None = None,
     title: str = "",
     body: str = "finger",
     log: bool = True,

@@ -6,23 +6,20 @@ actuator's ``ctrlrange``), batched through ``mujoco.rollout``. So that position-
 enough, the residual drift (how far the state still moves after the brake, measured by continuing with
 zero control) is checked numerically on every build and reported in cell units.
 
-The free cells are split into chunks of ``Settings.chunk`` cells, each sampled by a pure work function of
+The free cells are split into chunks of ``GridSettings.chunk`` cells, each sampled by a pure work function of
 plain data (:func:`sample_chunk`: the XML string, the settings, the cell range and the chunk's own
 ``SeedSequence``), so any backend of :func:`hlmdp.parallel.map` gives the same samples, bit for bit.
 """
 
 from __future__ import annotations
 
-import functools
 import warnings
 from dataclasses import dataclass
-from typing import Any
 
-import mujoco
 import numpy as np
 
-from hlmdp.mujoco.grid import Grid, Settings
-from hlmdp.mujoco.mjcf import compile_xml
+from hlmdp.mujoco.cells import CellSpace, cell_space
+from hlmdp.mujoco.grid import GridSettings
 from hlmdp.mujoco.simulator import Simulator
 
 __all__ = [
@@ -32,14 +29,11 @@ __all__ = [
     "RNG_SCHEME",
     "DivergenceError",
     "DriftWarning",
-    "Layout",
     "SampleChunk",
     "check_divergence",
     "check_drift",
-    "check_model",
     "chunk_seed",
     "chunks",
-    "layout",
     "sample_chunk",
 ]
 
@@ -79,101 +73,6 @@ def check_divergence(sim: Simulator, n: int) -> None:
     )
 
 
-def check_model(model: Any, settings: Settings) -> None:
-    """``ValueError`` unless the model fits the grid: hinge/slide joints only, one grid dimension per
-    ``qpos`` entry, and at least one actuator, each with a control range."""
-    d = len(settings.cells)
-    if model.nq != d or model.nv != model.nq:
-        raise ValueError(
-            f"the grid has {d} dimensions but the model has nq={model.nq}, nv={model.nv}; the discretiser "
-            f"needs hinge/slide joints only (nq == nv) and one grid dimension per qpos entry"
-        )
-    allowed = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-    bad = [j for j in range(model.njnt) if int(model.jnt_type[j]) not in allowed]
-    if bad:
-        raise ValueError(
-            f"joint {bad[0]} is not a hinge or slide joint; free and ball joints are not supported"
-        )
-    if model.nu < 1:
-        raise ValueError("the model has no actuators: a random-control macro-step needs at least one")
-    lim = model.actuator_ctrlrange
-    no = np.flatnonzero(~(lim[:, 0] < lim[:, 1]))
-    if no.size:
-        raise ValueError(
-            f'actuator {int(no[0])} has no control range; set ctrlrange="lo hi" ctrllimited="true" in the XML'
-        )
-
-
-def blocked_cells(model: Any, grid: Grid) -> np.ndarray:
-    """``(n_all,)`` bool: cell centres inside a world box geom named ``wall*`` (xy footprint)."""
-    if grid.d != 2:
-        raise ValueError(f"walls=True needs a 2-D (x, y) grid, got {grid.d} dimensions")
-    centres = grid.centre(grid.unflat(np.arange(grid.n_all)))
-    blocked = np.zeros(grid.n_all, dtype=bool)
-    for g in range(model.ngeom):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
-        if not name.startswith("wall") or int(model.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_BOX):
-            continue
-        if model.geom_bodyid[g] != 0 or not np.allclose(np.abs(model.geom_quat[g]), [1, 0, 0, 0]):
-            raise ValueError(f"wall geom {name!r} must be an unrotated box in the worldbody")
-        pos, size = model.geom_pos[g, :2], model.geom_size[g, :2]
-        blocked |= np.all(np.abs(centres - pos) < size, axis=1)
-    return blocked
-
-
-@dataclass(frozen=True)
-class Layout:
-    """A compiled model on its grid: which cells are free and where each free cell's starts may lie.
-
-    Attributes:
-        model: the compiled ``mujoco.MjModel``.
-        grid: the :class:`~hlmdp.mujoco.grid.Grid`.
-        blocked: ``(n_all,)`` bool, cells blocked by walls.
-        box_lo, box_hi: ``(n, d)`` each free cell's start box (kept ``margin`` away from faces next to
-            blocked or outer cells), in row-major order of the free cells.
-    """
-
-    model: Any
-    grid: Grid
-    blocked: np.ndarray
-    box_lo: np.ndarray
-    box_hi: np.ndarray
-
-    @property
-    def index(self) -> np.ndarray:
-        """``(n_all,)`` interior state of every grid cell (-1 for a blocked cell)."""
-        index = -np.ones(self.grid.n_all, dtype=np.int64)
-        index[~self.blocked] = np.arange(int((~self.blocked).sum()))
-        return index
-
-
-@functools.lru_cache(maxsize=4)
-def layout(xml: str, settings: Settings) -> Layout:
-    """The :class:`Layout` of a model on the settings' grid. Cached per process, so a worker compiles a
-    scene once however many chunks it samples."""
-    model = compile_xml(xml)
-    grid = Grid(settings)
-    blocked = blocked_cells(model, grid) if settings.walls else np.zeros(grid.n_all, dtype=bool)
-    multi = grid.unflat(np.flatnonzero(~blocked))
-    n = len(multi)
-    lo_c = grid.cell_lo(multi)
-    shrink_lo, shrink_hi = np.zeros((n, grid.d)), np.zeros((n, grid.d))
-    for k in range(grid.d):
-        for sgn, shrink in ((-1, shrink_lo), (1, shrink_hi)):
-            nb = multi.copy()
-            nb[:, k] += sgn
-            if grid.wrap[k]:
-                nb[:, k] %= grid.cells[k]
-                off = np.zeros(n, dtype=bool)
-            else:
-                off = (nb[:, k] < 0) | (nb[:, k] >= grid.cells[k])
-            nb = np.clip(nb, 0, grid.cells - 1)
-            shrink[:, k] = off | blocked[grid.flat(nb)]
-    box_lo = lo_c + settings.margin * shrink_lo
-    box_hi = lo_c + grid.width - settings.margin * shrink_hi
-    return Layout(model, grid, blocked, box_lo, box_hi)
-
-
 @dataclass(frozen=True)
 class SampleChunk:
     """One unit of sampling work: plain data only (picklable for any backend, no ``MjModel``).
@@ -181,27 +80,27 @@ class SampleChunk:
     Attributes:
         xml: the scene's self-contained MJCF XML (each worker compiles it; compiled models are cached
             per process).
-        settings: the discretisation :class:`~hlmdp.mujoco.grid.Settings`.
+        settings: the discretisation :class:`~hlmdp.mujoco.grid.GridSettings`.
         start, stop: the free-cell range ``[start, stop)`` (interior indices) this chunk samples.
         seed: the chunk's ``numpy.random.SeedSequence`` (``SeedSequence(settings.seed, spawn_key=(k,))``).
         nthread: rollout threads (None: :func:`hlmdp.utils.mujoco_threads`, 1 in parallel workers).
     """
 
     xml: str
-    settings: Settings
+    settings: GridSettings
     start: int
     stop: int
     seed: np.random.SeedSequence
     nthread: int | None = None
 
 
-def chunk_seed(settings: Settings, k: int) -> np.random.SeedSequence:
+def chunk_seed(settings: GridSettings, k: int) -> np.random.SeedSequence:
     """The seed of sampling chunk ``k`` (RNG scheme 2): ``SeedSequence(settings.seed, spawn_key=(k,))``,
     i.e. ``SeedSequence(settings.seed).spawn(k + 1)[k]``."""
     return np.random.SeedSequence(settings.seed, spawn_key=(int(k),))
 
 
-def chunks(xml: str, settings: Settings, n: int, *, nthread: int | None = None) -> list[SampleChunk]:
+def chunks(xml: str, settings: GridSettings, n: int, *, nthread: int | None = None) -> list[SampleChunk]:
     """The sampling chunks of ``n`` free cells: ``settings.chunk`` cells each, chunk ``k`` seeded by
     :func:`chunk_seed` (fixed by the settings, never by the worker count)."""
     step = settings.chunk
@@ -211,8 +110,11 @@ def chunks(xml: str, settings: Settings, n: int, *, nthread: int | None = None) 
     ]
 
 
-def sample_chunk(chunk: SampleChunk) -> dict[str, Any]:
+def sample_chunk(chunk: SampleChunk, space: CellSpace | None = None) -> dict[str, np.ndarray | int]:
     """Sample the macro-steps of one chunk of free cells (a pure work function for :func:`hlmdp.parallel.map`).
+
+    ``space`` is the chunk's :class:`~hlmdp.mujoco.cells.CellSpace` when the caller holds it (a build in
+    this process); by default a worker's own, compiled once per process (:func:`~hlmdp.mujoco.cells.cell_space`).
 
     Each cell gets ``settings.samples`` starts uniform in its start box and controls uniform in the
     actuators' ``ctrlrange``, drawn (in this order) from ``default_rng(chunk.seed)``; the result depends on
@@ -225,8 +127,8 @@ def sample_chunk(chunk: SampleChunk) -> dict[str, Any]:
         ``m = stop - start``), ``drift`` ``(k,)`` in cells, ``steps`` (physics steps of the macro-steps).
     """
     s = chunk.settings
-    lay = layout(chunk.xml, s)
-    model, grid, box_lo, box_hi = lay.model, lay.grid, lay.box_lo, lay.box_hi
+    space = cell_space(chunk.xml, s) if space is None else space
+    model, grid, box_lo, box_hi = space.model, space.grid, space.box_lo, space.box_hi
     n, M = len(box_lo), s.samples
     if not 0 <= chunk.start < chunk.stop <= n:
         raise ValueError(f"chunk cell range [{chunk.start}, {chunk.stop}) is not inside [0, {n})")
@@ -249,7 +151,7 @@ def sample_chunk(chunk: SampleChunk) -> dict[str, Any]:
     return {"start": start, "ctrl": ctrl, "end": end, "drift": drift, "steps": int(steps)}
 
 
-def check_drift(drift: np.ndarray, name: str, settings: Settings) -> float:
+def check_drift(drift: np.ndarray, name: str, settings: GridSettings) -> float:
     """The largest residual drift (cells); warns :class:`DriftWarning` above :data:`DRIFT_TOL`."""
     drift_max = float(drift.max())
     if drift_max > DRIFT_TOL:

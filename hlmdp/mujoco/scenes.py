@@ -6,10 +6,10 @@ scene into one self-contained XML string (:mod:`hlmdp.mujoco.mjcf`) and, for sam
 rendering-only decoration (skybox texture, visual settings).
 
 Each scene is registered in :data:`SCENES` (dm_control's ``SUITE.add`` habit) with its default
-discretisation :class:`~hlmdp.mujoco.grid.Settings` (the grid ``cells``, ``lo``, ``hi``, ``wrap`` over
+discretisation :class:`~hlmdp.mujoco.grid.GridSettings` (the grid ``cells``, ``lo``, ``hi``, ``wrap`` over
 ``qpos``, the macro-step: ``hold`` physics steps of a held random control, then ``brake`` steps of zero
-control) and named tasks. A task is a :class:`BoxRegion` or a :class:`DiscRegion` in ``qpos`` (point
-masses) or a :class:`TargetRegion` in fingertip space (reachers).
+control) and named tasks. A task is a :class:`Region`: a :class:`BoxRegion` or a :class:`DiscRegion` in
+``qpos`` (point masses) or a :class:`TargetRegion` in fingertip space (reachers).
 
 dm_control's own suite tasks are scenes too (``dmc_reacher``, ``dmc_point_mass``: file
 ``"dm_control:<domain>"``): their XML is read through ``dm_control.suite`` and resolved like ours, so the
@@ -23,35 +23,48 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Protocol
 
 import mujoco
 import numpy as np
 
-from hlmdp.mujoco.grid import Settings
-from hlmdp.mujoco.mjcf import MJCF_DIR, RENDER_ONLY_INCLUDES, compile_xml, read_file, resolve_xml
+from hlmdp.mujoco.grid import GridSettings
+from hlmdp.mujoco.mjcf import MJCF_DIR, compile_xml, read_file, resolve_xml
 
 __all__ = [
     "DM_CONTROL_PREFIX",
-    "MJCF_DIR",
-    "RENDER_ONLY_INCLUDES",
     "SCENES",
     "BoxRegion",
     "DiscRegion",
+    "Region",
     "Scene",
     "TargetRegion",
-    "compile_xml",
     "dm_control_xml",
     "fingertip",
     "load_model",
     "read_model",
     "register",
-    "resolve_xml",
     "scene",
 ]
 
 
 # --------------------------------------------------------------------------------------------- regions
+class Region(Protocol):
+    """A goal region: what a task is in a MuJoCo scene (success is judged on the true state).
+
+    ``contains(model, qpos)`` ``(E,)`` bool: which of the ``(E, nq)`` true states lie in the region;
+    ``cell_mask(model, corners)`` ``(n,)`` bool: which cells, given by their ``(n, 2**d, d)`` corners, the
+    region can contain a point of (the graph's goal cells); ``label``: a human-readable name.
+    """
+
+    @property
+    def label(self) -> str: ...
+
+    def contains(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray: ...
+
+    def cell_mask(self, model: mujoco.MjModel, corners: np.ndarray) -> np.ndarray: ...
+
+
 @dataclass(frozen=True)
 class BoxRegion:
     """An axis-aligned box ``lo <= qpos[dims] <= hi`` in joint coordinates (point-mass goal regions).
@@ -66,12 +79,12 @@ class BoxRegion:
     hi: tuple[float, ...]
     label: str = "box"
 
-    def contains(self, model: Any, qpos: np.ndarray) -> np.ndarray:
+    def contains(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
         """``(E,)`` bool: which of the ``(E, nq)`` true states lie in the region."""
         x = np.atleast_2d(np.asarray(qpos, dtype=np.float64))[:, : len(self.lo)]
         return np.all((x >= np.asarray(self.lo)) & (x <= np.asarray(self.hi)), axis=1)
 
-    def cell_mask(self, model: Any, corners: np.ndarray) -> np.ndarray:
+    def cell_mask(self, model: mujoco.MjModel, corners: np.ndarray) -> np.ndarray:
         """``(n,)`` bool: cells (given by their ``(n, 2**d, d)`` corners) that intersect the region.
 
         A cell counts when the region can contain a point of it: its box overlaps the region with positive
@@ -97,11 +110,11 @@ class TargetRegion:
     body: str = "finger"
     label: str = "target"
 
-    def contains(self, model: Any, qpos: np.ndarray) -> np.ndarray:
+    def contains(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
         tip = fingertip(model, qpos, body=self.body)
         return np.hypot(*(tip - np.asarray(self.pos)).T) <= self.radius
 
-    def cell_mask(self, model: Any, corners: np.ndarray) -> np.ndarray:
+    def cell_mask(self, model: mujoco.MjModel, corners: np.ndarray) -> np.ndarray:
         n, k, d = corners.shape
         inside = self.contains(model, corners.reshape(n * k, d)).reshape(n, k)
         return inside.any(axis=1)
@@ -119,21 +132,18 @@ class DiscRegion:
     radius: float
     label: str = "disc"
 
-    def contains(self, model: Any, qpos: np.ndarray) -> np.ndarray:
+    def contains(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
         q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))[:, :2]
         return np.hypot(*(q - np.asarray(self.pos)).T) <= self.radius
 
-    def cell_mask(self, model: Any, corners: np.ndarray) -> np.ndarray:
+    def cell_mask(self, model: mujoco.MjModel, corners: np.ndarray) -> np.ndarray:
         lo, hi = corners[..., :2].min(axis=1), corners[..., :2].max(axis=1)
         p = np.asarray(self.pos, dtype=np.float64)
         gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)  # distance from the centre to the cell box
         return np.linalg.norm(gap, axis=1) <= self.radius
 
 
-Region = BoxRegion | TargetRegion | DiscRegion
-
-
-def fingertip(model: Any, qpos: np.ndarray, *, body: str = "finger") -> np.ndarray:
+def fingertip(model: mujoco.MjModel, qpos: np.ndarray, *, body: str = "finger") -> np.ndarray:
     """Planar forward kinematics: ``(E, 2)`` world (x, y) of ``body`` for ``(E, nq)`` hinge angles.
 
     Valid for the planar chains of the reacher scenes (every ancestor body has at most one hinge about z at
@@ -166,7 +176,7 @@ class Scene:
     Attributes:
         name: registry name.
         file: XML file name in ``mjcf/``.
-        discretisation: the default :class:`~hlmdp.mujoco.grid.Settings`: the grid over ``qpos``
+        discretisation: the default :class:`~hlmdp.mujoco.grid.GridSettings`: the grid over ``qpos``
             (``cells``, ``lo``, ``hi`` in radians for hinges and metres for slides, ``wrap`` for unlimited
             hinges), the macro-step (``hold`` steps of a held random control, then ``brake`` steps of zero
             control, which bring the velocity close to rest), ``margin`` (start points keep this distance
@@ -181,15 +191,15 @@ class Scene:
 
     name: str
     file: str
-    discretisation: Settings
+    discretisation: GridSettings
     tasks: dict[str, Region] = field(default_factory=dict)
     rooms: dict[str, Region] = field(default_factory=dict)
     subtasks: int = 0
     tags: tuple[str, ...] = ()
 
-    def settings(self, **overrides: Any) -> Settings:
-        """The discretiser's :class:`~hlmdp.mujoco.grid.Settings` for this scene (with overrides)."""
-        known = {f.name for f in dataclasses.fields(Settings)}
+    def settings(self, **overrides: object) -> GridSettings:
+        """The discretiser's :class:`~hlmdp.mujoco.grid.GridSettings` for this scene (with overrides)."""
+        known = {f.name for f in dataclasses.fields(GridSettings)}
         unknown = sorted(set(overrides) - known)
         if unknown:
             raise ValueError(f"unknown discretisation setting(s) {unknown}; settings are {sorted(known)}")
@@ -227,7 +237,7 @@ def scene(name: str) -> Scene:
 
 
 _C = 0.024  # point-mass cell size: 25 cells over [-0.3, 0.3]
-_PM = Settings(
+_PM = GridSettings(
     cells=(25, 25), lo=(-0.3, -0.3), hi=(0.3, 0.3), wrap=(False, False), hold=10, brake=15, samples=128,
     margin=0.0105, walls=True,  # margin: the mass radius 0.01 plus a little
 )  # fmt: skip
@@ -273,7 +283,7 @@ _REACHER_TASKS = {  # the same two fixed targets for both reachers
     "target_b": TargetRegion((-0.15, -0.05), 0.05, label="target at (-.15, -.05), r .05"),
 }
 # dm_control's reacher in joint space: the shoulder wraps, the wrist stops at +-160 degrees
-_REACHER2_GRID = Settings(
+_REACHER2_GRID = GridSettings(
     cells=(24, 24),
     lo=(-np.pi, -160 * _DEG),
     hi=(np.pi, 160 * _DEG),
@@ -297,7 +307,7 @@ register(
     Scene(
         name="reacher3",
         file="reacher3.xml",
-        discretisation=Settings(
+        discretisation=GridSettings(
             cells=(16, 16, 16),
             lo=(-np.pi, -150 * _DEG, -150 * _DEG),
             hi=(np.pi, 150 * _DEG, 150 * _DEG),
@@ -315,7 +325,7 @@ register(
     Scene(
         name="reacher4",
         file="reacher4.xml",
-        discretisation=Settings(
+        discretisation=GridSettings(
             cells=(16, 16, 16, 16),
             lo=(-np.pi, -150 * _DEG, -150 * _DEG, -150 * _DEG),
             hi=(np.pi, 150 * _DEG, 150 * _DEG, 150 * _DEG),
@@ -348,7 +358,7 @@ register(
         name="dmc_point_mass",
         file=DM_CONTROL_PREFIX + "point_mass",
         # the joint range +-0.29; brake 30 = two time constants m / b = 0.3 s of the damped mass
-        discretisation=Settings(
+        discretisation=GridSettings(
             cells=(24, 24),
             lo=(-0.29, -0.29),
             hi=(0.29, 0.29),
@@ -394,7 +404,7 @@ def read_model(name: str | os.PathLike, *, render: bool = True) -> str:
     raise ValueError(f"unknown scene {name!r}; registered scenes: {', '.join(sorted(SCENES))}")
 
 
-def load_model(name_or_xml: str | os.PathLike, *, render: bool = True) -> Any:
+def load_model(name_or_xml: str | os.PathLike, *, render: bool = True) -> mujoco.MjModel:
     """Compile a scene (name, ``.xml`` path or XML text) to a ``mujoco.MjModel``; errors name the source."""
     if isinstance(name_or_xml, os.PathLike):
         return compile_xml(read_file(Path(name_or_xml), render=render), source=str(name_or_xml))

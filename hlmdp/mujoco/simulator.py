@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
-from typing import Any
 
 import mujoco
 import numpy as np
@@ -59,7 +58,7 @@ class Simulator:
     Use as a context manager (or call :meth:`close`) so the pool is shut down.
     """
 
-    def __init__(self, model: Any, *, nthread: int | None = None) -> None:
+    def __init__(self, model: mujoco.MjModel, *, nthread: int | None = None) -> None:
         self.model = model
         self.nthread = mujoco_threads() if nthread is None else int(nthread)
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -79,7 +78,7 @@ class Simulator:
     def __enter__(self) -> Simulator:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def close(self) -> None:
@@ -99,7 +98,9 @@ class Simulator:
             s[:, self.qvel] = qvel
         return s
 
-    def macro(self, states: np.ndarray, ctrl: np.ndarray, hold: int, brake: int, *, trajectory: bool = False):
+    def macro(
+        self, states: np.ndarray, ctrl: np.ndarray, hold: int, brake: int, *, trajectory: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Hold ``ctrl`` ``(E, nu)`` for ``hold`` steps from ``states`` ``(E, nstate)``, then ``brake`` zero steps.
 
         Returns:

@@ -9,9 +9,9 @@ import pytest
 
 pytest.importorskip("dm_control")
 
-from hlmdp import policies
+from hlmdp import desirability
 from hlmdp.baselines import episode_returns
-from hlmdp.mujoco.execute import LocalHold
+from hlmdp.mujoco.control import JacobianPD
 from hlmdp.mujoco.scenes import DiscRegion
 from hlmdp.policies import LMDPPolicy, MuJoCoLMDPPolicy
 
@@ -26,9 +26,9 @@ from hlmdp.policies import LMDPPolicy, MuJoCoLMDPPolicy
 )
 def test_for_env_on_every_dm_control_task(env_id, scene, floor):
     env = gym.make(env_id, terminate_on_success=False)
-    pol = LMDPPolicy.for_env(env, seed=0, quiet=True)
+    pol = LMDPPolicy.for_env(env, seed=0)
     assert isinstance(pol, MuJoCoLMDPPolicy) and pol.graph.name == scene
-    assert pol.executor == "receding" and isinstance(pol.local, LocalHold)
+    assert pol.executor == "receding" and isinstance(pol.local, JacobianPD)
     u = env.unwrapped
     if u.domain == "reacher":
         assert pol.reacher and pol.radius == pytest.approx(u.reward_bound)  # target + finger radius
@@ -41,19 +41,19 @@ def test_for_env_on_every_dm_control_task(env_id, scene, floor):
 
 
 def test_own_scenes_keep_greedy_and_no_local_hold():
-    pol = MuJoCoLMDPPolicy.for_env("hlmdp/PointMassOpen-v0", quiet=True)
+    pol = MuJoCoLMDPPolicy.for_env("hlmdp/PointMassOpen-v0")
     assert pol.executor == "greedy" and pol.local is None
     with pytest.raises(ValueError, match="physics-step env"):
-        MuJoCoLMDPPolicy.for_env("hlmdp/PointMassOpenMacro-v0", local=True, quiet=True)
+        MuJoCoLMDPPolicy.for_env("hlmdp/PointMassOpenMacro-v0", local=True)
     with pytest.raises(ValueError, match="radius applies to reachers only"):
-        MuJoCoLMDPPolicy.for_env("hlmdp/DMC-point_mass-easy-v0", radius=0.1, quiet=True)
+        MuJoCoLMDPPolicy.for_env("hlmdp/DMC-point_mass-easy-v0", radius=0.1)
     with pytest.raises(TypeError, match="local must be a bool"):
-        MuJoCoLMDPPolicy.for_env("hlmdp/DMC-point_mass-easy-v0", local="yes", quiet=True)
+        MuJoCoLMDPPolicy.for_env("hlmdp/DMC-point_mass-easy-v0", local="yes")
 
 
 def test_local_hold_off_and_greedy_on_dm_control_still_run():
     env = gym.make("hlmdp/DMC-reacher-easy-v0", terminate_on_success=False)
-    pol = MuJoCoLMDPPolicy.for_env(env, executor="greedy", local=False, seed=0, quiet=True)
+    pol = MuJoCoLMDPPolicy.for_env(env, executor="greedy", local=False, seed=0)
     assert pol.local is None
     r = episode_returns(env, pol, [78], max_steps=200)
     assert r["steps"][0] == 200
@@ -62,9 +62,9 @@ def test_local_hold_off_and_greedy_on_dm_control_still_run():
 
 def test_underflowing_z_plans_on_log_z(monkeypatch):
     # every z counts as underflowed: the policy solves in log space and plans on it
-    monkeypatch.setattr(policies, "_UNDERFLOW", np.inf)
+    monkeypatch.setattr(desirability, "UNDERFLOW", np.inf)
     env = gym.make("hlmdp/DMC-point_mass-easy-v0", terminate_on_success=False)
-    pol = MuJoCoLMDPPolicy.for_env(env, seed=0, quiet=True, local=False)
+    pol = MuJoCoLMDPPolicy.for_env(env, seed=0, local=False)
     obs, _ = env.reset(seed=79)
     pol.act(obs)
     lm = pol.graph.lmdp

@@ -202,7 +202,7 @@ def test_other_executors_reach_the_goal(executor):
 def test_cell_action_env_trains_tabular_q():
     from hlmdp.mujoco.discretise import discretise
 
-    graph = discretise("point_mass_open", quiet=True)
+    graph = discretise("point_mass_open")
     env = CellActionEnv(MuJoCoEnv("point_mass_open", macro=True, max_steps=30), graph)
     assert env.observation_space.n == graph.n and env.action_space.n == 9
     obs, _ = env.reset(seed=0)
@@ -226,7 +226,7 @@ def test_reacher_policy_solves_each_observed_target_zero_shot():
     pol = LMDPPolicy.for_env("hlmdp/Reacher2Macro-v0", seed=0)
     res = evaluate("hlmdp/Reacher2Macro-v0", pol, episodes=6, seeds=[0])
     assert res["success"]["mean"] >= 5 / 6  # measured 1.0 over 60 episodes (random 0.29)
-    assert len(pol._z) == 6  # one solved task per episode's random target
+    assert len(pol._tasks) == 6  # one solved task per episode's random target
 
 
 def _evaluate_cli(tmp_path, *argv):

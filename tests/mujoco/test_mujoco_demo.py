@@ -15,7 +15,7 @@ def cache(tmp_path, monkeypatch):
 def test_demo_cli_writes_the_summary(tmp_path, cache, capsys):
     out = tmp_path / "demo"
     rc = cli_main(
-        ["demo", "point_mass_open", "--out", str(out), "--quick", "--episodes", "6", "--K", "8",
+        ["demo", "point_mass_open", "--out", str(out), "--quick", "--episodes", "6", "--n-candidates", "8",
          "--max-steps", "60", "--no-video", "--quiet", "--seed", "3"]
     )  # fmt: skip
     assert rc == 0
@@ -35,7 +35,7 @@ def test_demo_cli_writes_the_summary(tmp_path, cache, capsys):
     table = capsys.readouterr().out
     assert "greedy" in table and "composed" in table
     # second run: the graph comes from the cache
-    cli_main(["demo", "point_mass_open", "--out", str(out), "--quick", "--episodes", "2", "--K", "4",
+    cli_main(["demo", "point_mass_open", "--out", str(out), "--quick", "--episodes", "2", "--n-candidates", "4",
               "--max-steps", "5", "--no-video", "--quiet"])  # fmt: skip
     assert json.loads((out / "summary.json").read_text())["graph"]["from_cache"]
 
@@ -54,7 +54,7 @@ def test_demo_renders_videos_and_runs_a_reacher(tmp_path, cache):
     from hlmdp.mujoco.render import gl_available
 
     ok, why = gl_available()
-    s = run_demo("reacher2", tmp_path / "r2", quick=True, episodes=4, K=8, max_steps=15, video=ok, quiet=True)
+    s = run_demo("reacher2", tmp_path / "r2", quick=True, episodes=4, n_candidates=8, max_steps=15, video=ok)
     assert s["graph"]["cells"] == 576 and s["tasks"]["goal_cells"] > 1  # one task, many goal cells
     assert (tmp_path / "r2" / "workspace_goal.png").exists()
     for m in [*s["executors"].values(), s["random"], s["composed"]]:
@@ -99,7 +99,7 @@ def test_demo_config_from_flags_and_options(tmp_path, cache):
     assert cfg.quick and cfg.cells == (8, 8) and cfg.backend == Backend("process", 2) and cfg.n_episodes == 8
     with pytest.raises(TypeError, match=r"unknown option\(s\) \['speed'\]"):
         run_demo("point_mass_open", tmp_path, cfg, speed=2)
-    s = run_demo("point_mass_open", tmp_path, DemoConfig(quick=True, video=False, quiet=True), episodes=2,
+    s = run_demo("point_mass_open", tmp_path, DemoConfig(quick=True, video=False), episodes=2,
                  cells=(8, 8), backend="serial", workers=None, subtasks=0)  # fmt: skip
     assert s["episodes"] == 2 and s["graph"]["cells"] == 64 and s["graph"]["backend"] == "serial"
 
@@ -108,7 +108,7 @@ def test_reacher_demo_reaches_and_holds(tmp_path):
     from hlmdp.mujoco.demo import format_table, run_demo
 
     # the cached reacher2 graph at a quarter of its samples, 2 s episodes
-    s = run_demo("reacher2", tmp_path, quick=True, episodes=3, K=8, max_steps=15, video=False, quiet=True,
+    s = run_demo("reacher2", tmp_path, quick=True, episodes=3, n_candidates=8, max_steps=15, video=False,
                  hold_seconds=6.0, subtasks=0)  # fmt: skip
     h = s["reach_and_hold"]
     assert h["episodes"] == 3 and h["seconds"] == 2.0 and len(h["time_in_target_per_episode"]) == 3

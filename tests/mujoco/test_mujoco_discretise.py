@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 from mujoco_models import TINY, tiny_settings
 
-from hlmdp.mujoco.discretise import DriftWarning, Grid, Settings, build_graph, cache_dir
-from hlmdp.mujoco.grid import locate
+from hlmdp.mujoco.cache import cache_dir
+from hlmdp.mujoco.discretise import build_graph
+from hlmdp.mujoco.grid import Grid, GridSettings
+from hlmdp.mujoco.sampling import DriftWarning
 
 
 @pytest.fixture
@@ -111,9 +113,8 @@ def test_cache_with_tampered_counts_is_rebuilt(cache):
 
 
 def test_wall_landings_remap_to_the_nearest_free_cell(tiny):
-    grid, index = tiny.grid, tiny.index
     # (0.005, 0.0) is inside the middle wall (cell x=2, y=2), nearest free face is x-cell 3
-    cell, in_wall, outside = locate(grid, index, np.array([[0.005, 0.0], [-0.005, 0.001], [0.1, 0.0]]))
+    cell, in_wall, outside = tiny.space.locate(np.array([[0.005, 0.0], [-0.005, 0.001], [0.1, 0.0]]))
     assert in_wall.tolist() == [True, True, False] and outside.tolist() == [False, False, True]
     assert tiny.lmdp.coords[cell[0]].tolist() == [3, 2]
     assert tiny.lmdp.coords[cell[1]].tolist() == [1, 2]
@@ -121,7 +122,7 @@ def test_wall_landings_remap_to_the_nearest_free_cell(tiny):
 
 
 def test_grid_wraps_unlimited_hinges():
-    g = Grid(Settings(cells=(4, 2), lo=(-np.pi, -1), hi=(np.pi, 1), wrap=(True, False)))
+    g = Grid(GridSettings(cells=(4, 2), lo=(-np.pi, -1), hi=(np.pi, 1), wrap=(True, False)))
     m, out = g.multi(np.array([[np.pi + 0.1, 0.5], [-np.pi - 0.1, -0.5], [0.0, 1.5]]))
     assert m.tolist() == [[0, 1], [3, 0], [2, 1]] and out.tolist() == [False, False, True]
     np.testing.assert_allclose(g.delta(np.array([[3.1, 0]]), np.array([[-3.1, 0]])), [[6.2 - 2 * np.pi, 0]])

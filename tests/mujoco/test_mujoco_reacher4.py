@@ -4,7 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from hlmdp.mujoco.discretise import DRIFT_TOL, discretise
+from hlmdp.mujoco.discretise import discretise
+from hlmdp.mujoco.sampling import DRIFT_TOL
 from hlmdp.mujoco.scenes import fingertip, load_model, scene
 from hlmdp.solvers import UnderflowError
 
@@ -26,7 +27,7 @@ def test_reacher4_is_a_four_link_planar_chain_of_the_reachers_reach():
 
 
 def test_reacher4_coarse_graph_brakes_to_rest_and_reaches_the_target():
-    g = discretise("reacher4", cache=False, quiet=True, nthread=1, cells=(4, 4, 4, 4), samples=4)
+    g = discretise("reacher4", cache=False, nthread=1, cells=(4, 4, 4, 4), samples=4)
     assert g.n == 256 and g.report["drift_max_cells"] < DRIFT_TOL
     rows = np.asarray(g.counts.sum(axis=1)).ravel()
     assert np.all(rows == 4)

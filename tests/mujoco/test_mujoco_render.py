@@ -29,7 +29,7 @@ def graph():
 
 @needs_gl
 def test_frames_follow_the_mass(graph):
-    from hlmdp.mujoco.scenes import compile_xml
+    from hlmdp.mujoco.mjcf import compile_xml
 
     m = compile_xml(CAM_XML)
     q = np.array([[-0.04, -0.04], [0.04, 0.04]])
@@ -45,7 +45,7 @@ def test_frames_follow_the_mass(graph):
 
 @needs_gl
 def test_floor_heat_colours_the_cells(graph):
-    from hlmdp.mujoco.scenes import compile_xml
+    from hlmdp.mujoco.mjcf import compile_xml
 
     values = np.where(np.arange(graph.n) == 0, 1.0, 1e-6)  # cell (0, 0) bright, the rest dark
     m = floor_heat_model(CAM_XML, graph, values)

@@ -2,13 +2,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from hlmdp.mujoco.mjcf import resolve_xml
 from hlmdp.mujoco.scenes import (
     SCENES,
     BoxRegion,
     fingertip,
     load_model,
     read_model,
-    resolve_xml,
     scene,
 )
 
@@ -64,7 +64,7 @@ def test_fingertip_matches_mujoco_kinematics(name):
 
 
 def test_target_cells_on_corners_cover_every_cell_the_fingertip_can_reach_into():
-    from hlmdp.mujoco.discretise import Grid
+    from hlmdp.mujoco.grid import Grid
 
     s = scene("reacher2")
     m = load_model(s.name, render=False)

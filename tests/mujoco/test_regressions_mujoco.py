@@ -3,21 +3,20 @@ passive predicted steps, and the resample executor's inverse CDF (on a setting a
 
 import numpy as np
 import pytest
-from mujoco_models import TINY, tiny_settings
 
-from hlmdp.mujoco.discretise import build_graph
-from hlmdp.mujoco.execute import execute, predicted_steps, random_starts
+from hlmdp.mujoco.execute import execute, random_starts
+from hlmdp.mujoco.executors import ExecutorOptions
 from hlmdp.mujoco.scenes import BoxRegion
 
 GOAL = BoxRegion((0.036, 0.036), (0.06, 0.06), "top-right cell")
 
 
 @pytest.fixture(scope="module")
-def setup():
-    g = build_graph(TINY, tiny_settings(samples=32), name="tiny", cache=False, nthread=1)
+def setup(tiny_graph):
+    g = tiny_graph
     cells = g.region_cells(GOAL)
-    z = g.lmdp.solve(g.lmdp.goal(cells))
-    return g, cells, z
+    task = g.solve(GOAL)
+    return g, cells, task
 
 
 def test_self_loop_share_is_the_mean_per_cell_fraction(setup):
@@ -35,8 +34,8 @@ def test_passive_predicted_steps_dense_reference(setup):
     assert not np.allclose(P, P.T)  # the walls make it asymmetric: a transposed P would differ
     other = np.setdiff1d(np.arange(g.n), cells)
     t = np.linalg.solve(np.eye(other.size) - P[np.ix_(other, other)], np.ones(other.size))
-    np.testing.assert_allclose(predicted_steps(g, None, cells, other), t, rtol=1e-9)
-    np.testing.assert_array_equal(predicted_steps(g, None, cells, cells), 0.0)
+    np.testing.assert_allclose(g.predicted_steps(None, cells, other), t, rtol=1e-9)
+    np.testing.assert_array_equal(g.predicted_steps(None, cells, cells), 0.0)
 
 
 def test_resample_beats_a_threshold_random_cannot_reach(setup):
@@ -46,6 +45,6 @@ def test_resample_beats_a_threshold_random_cannot_reach(setup):
     starts = random_starts(g, 24, exclude=GOAL, seed=3)
     kw = dict(max_steps=20, seed=0, nthread=1)
     rand = execute(g, None, GOAL, starts, "random", **kw).metrics()["success"]
-    res = execute(g, z, GOAL, starts, "resample", K=8, **kw).metrics()["success"]
+    res = execute(g, z, GOAL, starts, ExecutorOptions("resample", n_candidates=8), **kw).metrics()["success"]
     assert rand < 0.55
     assert res >= 0.75, (res, rand)

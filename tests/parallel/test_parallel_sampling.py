@@ -7,10 +7,12 @@ import pytest
 from mujoco_models import TINY, tiny_settings
 
 from hlmdp import parallel
-from hlmdp.mujoco.discretise import RNG_SCHEME, SampleChunk, Simulator, build_graph, cache_key, sample_chunk
-from hlmdp.mujoco.sampling import layout
-
-disc = importlib.import_module("hlmdp.mujoco.discretise")  # the package re-exports a function of this name
+from hlmdp.mujoco.cache import cache_key
+from hlmdp.mujoco.cells import cell_space
+from hlmdp.mujoco.discretise import build_graph
+from hlmdp.mujoco.sampling import RNG_SCHEME, SampleChunk, chunk_seed, sample_chunk
+from hlmdp.mujoco.simulator import Simulator
+from hlmdp.parallel import Backend
 
 
 def assert_same_graph(a, b):
@@ -24,7 +26,7 @@ def assert_same_graph(a, b):
 
 def build(**kw):
     s = tiny_settings(samples=8, chunk=kw.pop("chunk", 4))
-    return build_graph(TINY, s, name="tiny", cache=False, quiet=True, **kw)
+    return build_graph(TINY, s, name="tiny", cache=False, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -34,11 +36,11 @@ def serial():
 
 def test_serial_and_process_graphs_identical(serial):
     assert serial.report["chunks"] == 6  # 22 free cells in chunks of 4
-    two = build(backend="process", workers=2)
+    two = build(backend=Backend("process", workers=2))
     assert_same_graph(serial, two)
     assert two.report["backend"] == "process" and two.report["nthread"] == 1
     # the worker count does not enter either
-    assert_same_graph(serial, build(backend="process", workers=1))
+    assert_same_graph(serial, build(backend=Backend("process", workers=1)))
     # nor the serial rollout threads
     assert_same_graph(serial, build(backend="serial", nthread=2))
 
@@ -69,10 +71,10 @@ def test_a_started_ray_cluster_is_reused(ray_cluster):
 def test_chunks_are_seeded_by_index_not_by_position(serial):
     # chunk k draws from SeedSequence(seed).spawn(k + 1)[k]; chunk 1 samples cells 4..7
     s = tiny_settings(samples=8, chunk=4)
-    part = sample_chunk(SampleChunk(TINY, s, 4, 8, disc.chunk_seed(s, 1), 1))
+    part = sample_chunk(SampleChunk(TINY, s, 4, 8, chunk_seed(s, 1), 1))
     assert part["start"].shape == (4 * 8, 2) and part["ctrl"].shape == (4 * 8, 2)
     rng = np.random.default_rng(np.random.SeedSequence(0).spawn(2)[1])
-    lay = layout(TINY, s)
+    lay = cell_space(TINY, s)
     box_lo, box_hi = lay.box_lo, lay.box_hi
     a, b = box_lo[4:8, None, :], box_hi[4:8, None, :]
     start = (a + rng.random((4, 8, 2)) * (b - a)).reshape(32, 2)
@@ -84,7 +86,7 @@ def test_chunks_are_seeded_by_index_not_by_position(serial):
     got = serial.samples["ctrl"][mine]
     np.testing.assert_array_equal(np.sort(got, axis=0), np.sort(ctrl, axis=0))
     # the same chunk twice: the same numbers (a pure function)
-    again = sample_chunk(SampleChunk(TINY, s, 4, 8, disc.chunk_seed(s, 1), 2))
+    again = sample_chunk(SampleChunk(TINY, s, 4, 8, chunk_seed(s, 1), 2))
     for k in part:
         np.testing.assert_array_equal(part[k], again[k])
 
@@ -109,17 +111,17 @@ def test_rng_scheme_enters_the_cache_key(monkeypatch):
 def test_bad_chunks_and_backends():
     s = tiny_settings(samples=8, chunk=4)
     with pytest.raises(ValueError, match=r"chunk cell range \[20, 30\) is not inside \[0, 22\)"):
-        sample_chunk(SampleChunk(TINY, s, 20, 30, disc.chunk_seed(s, 5)))
+        sample_chunk(SampleChunk(TINY, s, 20, 30, chunk_seed(s, 5)))
     with pytest.raises(ValueError, match="chunk must be an integer >= 1"):
         tiny_settings(chunk=0)
     with pytest.raises(ValueError, match="unknown backend 'mpi'"):
         build_graph(TINY, s, cache=False, backend="mpi")
     with pytest.raises(ValueError, match="workers must be a positive int"):
-        build_graph(TINY, s, cache=False, backend="process", workers=0)
+        build_graph(TINY, s, cache=False, backend=Backend("process", workers=0))
 
 
 def _threads(_):
-    from hlmdp.mujoco.scenes import compile_xml
+    from hlmdp.mujoco.mjcf import compile_xml
 
     with Simulator(compile_xml(TINY)) as sim:
         return sim.nthread
@@ -144,14 +146,14 @@ def test_demo_cli_samples_on_a_process_pool(tmp_path, monkeypatch):
     out = tmp_path / "demo"
     rc = cli_main(
         ["demo", "point_mass_open", "--out", str(out), "--quick", "--samples", "8", "--episodes", "2",
-         "--K", "4", "--max-steps", "5", "--no-video", "--quiet", "--backend", "process", "--workers", "2"]
+         "--n-candidates", "4", "--max-steps", "5", "--no-video", "--quiet", "--backend", "process", "--workers", "2"]
     )  # fmt: skip
     assert rc == 0
     g = json.loads((out / "summary.json").read_text())["graph"]
     assert g["backend"] == "process" and g["workers"] == 2 and g["chunks"] == 10  # 625 cells / 64
-    ref = discretise("point_mass_open", samples=8, cache=False, quiet=True)
+    ref = discretise("point_mass_open", samples=8, cache=False)
     assert g["key"] == ref.key[:16]
-    cached = discretise("point_mass_open", samples=8, quiet=True)  # the demo's graph, from the cache
+    cached = discretise("point_mass_open", samples=8)  # the demo's graph, from the cache
     assert cached.from_cache
     assert (cached.counts != ref.counts).nnz == 0
     for k in ref.samples:
@@ -166,7 +168,7 @@ def test_evaluate_cli_builds_the_policy_graph_on_a_process_pool(tmp_path, monkey
     args = ["evaluate", "hlmdp/PointMassOpenMacro-v0", "--policy", "lmdp", "--episodes", "1", "--seeds", "2",
             "--quiet", "--backend", "process", "--workers", "2"]  # fmt: skip
     assert cli_main(args) == 0
-    g = discretise("point_mass_open", quiet=True)  # the policy's graph, from the cache the CLI wrote
+    g = discretise("point_mass_open")  # the policy's graph, from the cache the CLI wrote
     assert g.from_cache and g.report["backend"] == "process" and g.report["workers"] == 2
     # a grid env has no graph to sample: the flags are accepted and change nothing
     assert cli_main(["evaluate", "hlmdp/FourRooms-v0", "--episodes", "1", "--seeds", "1", "--quiet",
@@ -177,7 +179,7 @@ def _build_cached(cache_root):
     import os
 
     os.environ["HLMDP_CACHE"] = cache_root
-    g = build_graph(TINY, tiny_settings(samples=8), name="tiny", quiet=True)
+    g = build_graph(TINY, tiny_settings(samples=8), name="tiny")
     return g.from_cache, g.key
 
 
