@@ -67,7 +67,7 @@ DEMO = ["demo", "point_mass_open", "--quick", "--no-video"]
         (["--cells", "a,b"], r"--cells must be comma-separated positive integers"),
         (["--cells", "0,0"], r"cells must all be >= 1"),
         (["--samples", "0"], r"samples must be an integer >= 1"),
-        (["--K", "0"], r"K must be an integer >= 1, got 0"),
+        (["--n-candidates", "0"], r"n_candidates must be an integer >= 1, got 0"),
         (["--max-steps", "0"], r"max_steps must be an integer >= 1, got 0"),
         (["--composed-executor", "nope"], r"composed_executor must be one of"),
         (["--subtasks", "-1"], r"subtasks must be an integer >= 0"),
