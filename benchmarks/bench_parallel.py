@@ -57,7 +57,7 @@ def _sweep_rows(quick: bool) -> list[dict]:
         with tempfile.TemporaryDirectory() as tmp:  # a fresh folder: no cell is resumed
             c0, t0 = _child_cpu(), time.perf_counter()
             rec = run_experiment(
-                exp, tmp, quick=True, seeds=seeds, overrides=overrides, quiet=True,
+                exp, tmp, quick=True, seeds=seeds, overrides=overrides,
                 backend="process", workers=workers,
             )  # fmt: skip
             wall = time.perf_counter() - t0
@@ -86,7 +86,7 @@ def _sampling_rows(quick: bool) -> list[dict]:
     for workers in (1, 2):
         c0 = _child_cpu()
         graphs[workers] = build_graph(
-            xml, settings, name=name, cache=False, quiet=True, backend="process", workers=workers
+            xml, settings, name=name, cache=False, backend="process", workers=workers
         )
         cores[workers] = _cores(_child_cpu() - c0, graphs[workers].report["sampling_s"])
     rate = {w: g.report["steps_per_s"] for w, g in graphs.items()}
@@ -121,7 +121,7 @@ def _ceiling_rows(quick: bool) -> list[dict]:
     rates = {}
     for workers in (1, 2):
         t0 = time.perf_counter()
-        parallel.map(_busy, items, backend="process", workers=workers, quiet=True)
+        parallel.map(_busy, items, backend="process", workers=workers)
         rates[workers] = len(items) / (time.perf_counter() - t0)
     return [
         {

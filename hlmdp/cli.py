@@ -17,7 +17,7 @@ import sys
 from hlmdp import __version__
 from hlmdp.experiment import SettingsError, find_experiments, run_experiment
 from hlmdp.parallel import Backend
-from hlmdp.utils import output_dir
+from hlmdp.utils import output_dir, quiet_progress
 
 __all__ = ["main"]
 
@@ -75,7 +75,6 @@ def _experiment(args: argparse.Namespace) -> int:
                 quick=args.quick,
                 seeds=args.seeds,
                 overrides=overrides or None,
-                quiet=args.quiet,
                 backend=backend,
             )
         except OSError as err:  # the disk filled up or the folder went away mid-run
@@ -129,4 +128,5 @@ def _unavailable(name: str, err: Exception) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    with quiet_progress(getattr(args, "quiet", None)):  # --quiet silences every progress bar of the command
+        return int(args.func(args) or 0)

@@ -2,7 +2,7 @@
 
 Each module ``hlmdp/experiments/<id>.py`` defines ``EXPERIMENT = Experiment(...)`` (or a list
 ``EXPERIMENTS``): its settings as a frozen :class:`Config` dataclass (``config``; ``quick`` is a
-``dataclasses.replace`` of it for a smoke run), a ``run`` that takes ``(config, seeds, quiet=...)`` and
+``dataclasses.replace`` of it for a smoke run), a ``run`` that takes ``(config, seeds)`` and
 returns JSON-able numbers (or the per-seed pair ``run_seed`` / ``combine``), and a ``plot`` that takes the
 whole result record and returns a matplotlib figure. :func:`run_experiment` adds seeds, settings, versions
 and timing and writes ``<out>/<id>.json`` and ``<out>/<id>.png`` atomically. The record's ``config`` is
@@ -32,7 +32,7 @@ from typing import Any
 
 from hlmdp import parallel
 from hlmdp.parallel import Backend
-from hlmdp.utils import quiet_default, save_figure, to_jsonable, versions, write_json
+from hlmdp.utils import save_figure, to_jsonable, versions, write_json
 
 __all__ = [
     "Config",
@@ -216,9 +216,9 @@ class Experiment:
     Attributes:
         id: CLI id (``fig4_3``).
         title: one line describing what it shows.
-        run: ``run(config, seeds, *, quiet) -> dict`` of JSON-able results.
+        run: ``run(config, seeds) -> dict`` of JSON-able results.
         run_seed, combine: the per-seed form, which backends can parallelise and sweeps can resume:
-            ``run_seed(config, seed, *, quiet) -> dict`` (a pure, module-level function) and
+            ``run_seed(config, seed) -> dict`` (a pure, module-level function) and
             ``combine(config, per_seed) -> dict``. Used instead of ``run`` when given.
         plot: ``plot(record) -> matplotlib.figure.Figure`` drawn from the full record (or None).
         config: full-size settings, a :class:`Config` (a plain dict is accepted too);
@@ -349,7 +349,6 @@ def run_experiment(
     quick: bool = False,
     seeds: int | list[int] | None = None,
     overrides: dict | None = None,
-    quiet: bool | None = None,
     backend: str | Backend = "serial",
     workers: int | None = None,
     address: str | None = None,
@@ -362,7 +361,6 @@ def run_experiment(
         quick: run ``exp.quick`` instead of ``exp.config``.
         seeds: number of seeds (seeds ``0..n-1``) or an explicit list; default ``config.seeds``.
         overrides: further settings (``--set key=value``), each checked against the settings' fields.
-        quiet: silence progress bars (default: quiet under ``CI=true``).
         backend: where per-seed experiments run: a :class:`hlmdp.parallel.Backend`, or its kind with
             ``workers`` and ``address`` beside it. Each seed's result is kept in ``out/.cells/<id>/`` so
             an interrupted run resumes.
@@ -387,15 +385,14 @@ def run_experiment(
         config = dataclasses.replace(config, seeds=len(seed_list))
     else:
         config = {**config, "seeds": len(seed_list)}
-    quiet = quiet_default() if quiet is None else quiet
     started = datetime.now(UTC).isoformat(timespec="seconds")
     t0 = time.perf_counter()
     if exp.run_seed is not None:
-        results = _run_per_seed(exp, config, seed_list, Path(out), quiet, backend)
+        results = _run_per_seed(exp, config, seed_list, Path(out), backend)
     elif backend.kind != "serial":
         raise ValueError(f"{exp.id} has no per-seed form (run_seed + combine); run it with backend='serial'")
     else:
-        results = exp.run(config, seed_list, quiet=quiet)
+        results = exp.run(config, seed_list)
     record = {
         "id": exp.id,
         "title": exp.title,
@@ -418,22 +415,22 @@ def run_experiment(
     return record
 
 
-def _run_per_seed(exp: Experiment, config: Any, seeds: list[int], out: Path, quiet: bool, backend) -> dict:
+def _run_per_seed(exp: Experiment, config: Any, seeds: list[int], out: Path, backend: Backend) -> dict:
     # Cells are keyed by the settings too, so a changed config never reuses stale per-seed results.
     plain = {k: v for k, v in settings_dict(config).items() if k != "seeds"}
     key = hashlib.sha256(json.dumps(plain, sort_keys=True, default=str).encode()).hexdigest()[:12]
     cell_dir = out / ".cells" / exp.id / key
     cells = {f"seed{s}": {"seed": s} for s in seeds}
-    fn = _SeedRunner(exp.run_seed, config, quiet)
-    per = parallel.sweep(fn, cells, cell_dir, backend=backend, quiet=quiet)
+    fn = _SeedRunner(exp.run_seed, config)
+    per = parallel.sweep(fn, cells, cell_dir, backend=backend)
     return exp.combine(config, [per[f"seed{s}"] for s in seeds])
 
 
 class _SeedRunner:
     """Picklable ``cell -> run_seed(config, cell["seed"])`` for the sweep."""
 
-    def __init__(self, run_seed, config, quiet):
-        self.run_seed, self.config, self.quiet = run_seed, config, quiet
+    def __init__(self, run_seed: Callable[..., dict], config: Any) -> None:
+        self.run_seed, self.config = run_seed, config
 
     def __call__(self, cell: dict) -> dict:
-        return to_jsonable(self.run_seed(self.config, cell["seed"], quiet=self.quiet))
+        return to_jsonable(self.run_seed(self.config, cell["seed"]))

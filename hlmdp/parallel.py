@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hlmdp.utils import progress, to_jsonable, write_json
+from hlmdp.utils import progress, quiet_default, quiet_progress, to_jsonable, write_json
 
 __all__ = ["BACKENDS", "Backend", "CellWarning", "add_backend_arguments", "init_ray", "map", "sweep"]
 
@@ -115,7 +115,6 @@ def map(
     backend: str | Backend = "serial",
     workers: int | None = None,
     address: str | None = None,
-    quiet: bool | None = None,
     desc: str | None = None,
     on_result: Callable[[int, Any], None] | None = None,
 ) -> list[Any]:
@@ -127,7 +126,6 @@ def map(
         backend: a :class:`Backend`, or one of :data:`BACKENDS` with ``workers`` and ``address`` beside it.
         workers: worker count (default: all cores for ``process``; the cluster's for ray/dask).
         address: ray/dask cluster address (``"ray://host:10001"``, ``"tcp://host:8786"``); None starts a local one.
-        quiet: silence the progress bar.
         desc: progress-bar label.
         on_result: called as ``on_result(index, result)`` in the parent as each result arrives.
     """
@@ -135,7 +133,8 @@ def map(
     kind, workers, address = backend.kind, backend.workers, backend.address
     items = list(items)
     out: list[Any] = [None] * len(items)
-    bar = progress(total=len(items), desc=desc or getattr(fn, "__name__", "map"), quiet=quiet)
+    quiet = quiet_default()  # handed on to the workers, whose progress bars it also silences
+    bar = progress(total=len(items), desc=desc or getattr(fn, "__name__", "map"))
 
     def done(i: int, r: Any) -> None:
         out[i] = r
@@ -149,16 +148,22 @@ def map(
                 done(i, fn(x))
         elif kind == "process":
             with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_pin_threads) as ex:
-                futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
+                futs = {ex.submit(_call, fn, quiet, x): i for i, x in enumerate(items)}
                 for f in as_completed(futs):
                     done(futs[f], f.result())
         elif kind == "ray":
-            _map_ray(fn, items, workers, address, done)
+            _map_ray(fn, items, workers, address, quiet, done)
         else:
-            _map_dask(fn, items, workers, address, done)
+            _map_dask(fn, items, workers, address, quiet, done)
     finally:
         bar.close()
     return out
+
+
+def _call(fn: Callable[[Any], Any], quiet: bool, x: Any) -> Any:
+    """``fn(x)`` in a worker, with the parent's progress setting (a context variable does not cross processes)."""
+    with quiet_progress(quiet):
+        return fn(x)
 
 
 def init_ray(workers: int | None = None, address: str | None = None) -> bool:
@@ -184,13 +189,13 @@ def init_ray(workers: int | None = None, address: str | None = None) -> bool:
     return True
 
 
-def _map_ray(fn, items, workers, address, done) -> None:
+def _map_ray(fn, items, workers, address, quiet, done) -> None:
     started = init_ray(workers, address)
     import ray  # optional extra: importable, init_ray checked it
 
     try:
-        remote = ray.remote(num_cpus=1)(fn)
-        refs = {remote.remote(x): i for i, x in enumerate(items)}
+        remote, shared = ray.remote(num_cpus=1)(_call), ray.put(fn)  # fn sent once, not per item
+        refs = {remote.remote(shared, quiet, x): i for i, x in enumerate(items)}
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
@@ -200,7 +205,7 @@ def _map_ray(fn, items, workers, address, done) -> None:
             ray.shutdown()
 
 
-def _map_dask(fn, items, workers, address, done) -> None:
+def _map_dask(fn, items, workers, address, quiet, done) -> None:
     try:
         from dask.distributed import Client, LocalCluster  # optional extra: hlmdp[dask]
         from dask.distributed import as_completed as dask_completed
@@ -216,7 +221,7 @@ def _map_dask(fn, items, workers, address, done) -> None:
         client = Client(cluster)
     try:
         client.run(_pin_threads)
-        futs = client.map(fn, items, pure=False)
+        futs = client.map(_call, [fn] * len(items), [quiet] * len(items), items, pure=False)
         index = {f.key: i for i, f in enumerate(futs)}
         for f in dask_completed(futs):
             done(index[f.key], f.result())
@@ -275,7 +280,6 @@ def sweep(
     backend: str | Backend = "serial",
     workers: int | None = None,
     address: str | None = None,
-    quiet: bool | None = None,
 ) -> dict[str, Any]:
     """Run ``fn(config)`` for every named cell, writing ``out/<name>.json`` as each finishes.
 
@@ -311,7 +315,6 @@ def sweep(
         _run_cell,
         [(fn, dict(cells[n])) for n in todo],
         backend=backend,
-        quiet=quiet,
         desc="sweep",
         on_result=save,
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import ctypes.util
 import json
 import os
@@ -27,6 +28,7 @@ __all__ = [
     "output_file",
     "progress",
     "quiet_default",
+    "quiet_progress",
     "save_figure",
     "smooth",
     "to_jsonable",
@@ -44,8 +46,35 @@ def as_generator(seed: int | np.random.Generator | np.random.SeedSequence | None
     raise TypeError(f"seed must be an int, numpy Generator, SeedSequence or None, got {type(seed).__name__}")
 
 
+# Set by quiet_progress(); None defers to the environment (CI, HLMDP_QUIET).
+_QUIET: contextvars.ContextVar[bool | None] = contextvars.ContextVar("hlmdp_quiet", default=None)
+
+
+@contextlib.contextmanager
+def quiet_progress(quiet: bool | None = True) -> Iterator[None]:
+    """Silence hlmdp's progress bars inside the block (``quiet=False`` shows them, ``None`` defers to the
+    environment). The one switch for progress output: the CLI's ``--quiet`` sets it, and so can any caller::
+
+        with quiet_progress():
+            run_experiment(exp, "out")
+
+    Parallel maps hand the setting on to their workers (:func:`hlmdp.parallel.map`).
+    """
+    if quiet is not None and not isinstance(quiet, bool):
+        raise TypeError(f"quiet must be True, False or None, got {quiet!r}")
+    token = _QUIET.set(quiet)
+    try:
+        yield
+    finally:
+        _QUIET.reset(token)
+
+
 def quiet_default() -> bool:
-    """Progress bars are quiet under ``CI=true`` or ``HLMDP_QUIET=1``."""
+    """Whether progress bars are silent here: as :func:`quiet_progress` set it, else under ``CI=true`` or
+    ``HLMDP_QUIET=1``."""
+    quiet = _QUIET.get()
+    if quiet is not None:
+        return quiet
     return os.environ.get("CI", "").lower() in ("1", "true", "yes") or os.environ.get("HLMDP_QUIET") == "1"
 
 
@@ -57,7 +86,8 @@ def progress(
     quiet: bool | None = None,
     **kw: Any,
 ):
-    """A tqdm progress bar, silent under CI / ``--quiet``."""
+    """A tqdm progress bar, silent under :func:`quiet_progress`, ``CI=true`` or ``HLMDP_QUIET=1``
+    (``quiet`` overrides all of them for this bar)."""
     disable = quiet_default() if quiet is None else quiet
     return tqdm(iterable, total=total, desc=desc, disable=disable, leave=False, dynamic_ncols=True, **kw)
 

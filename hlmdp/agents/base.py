@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from hlmdp.utils import as_generator, progress
+from hlmdp.utils import as_generator, progress, quiet_progress
 
 __all__ = [
     "BatchedLearner",
@@ -218,16 +218,16 @@ class BatchedLearner(ABC):
             raise ValueError(f"no task: call set_task({self.task_argument}) before train()")
         return epochs, max_steps
 
-    def train(self, epochs: int, max_steps: int, *, quiet: bool = True) -> Curves:
+    def train(self, epochs: int, max_steps: int) -> Curves:
         """Run ``epochs`` episodes per run in lockstep; return the learning curves ``(runs, epochs)``."""
         epochs, max_steps = self.check_train(epochs, max_steps)
-        return self.train_lockstep(epochs, max_steps, quiet=quiet)
+        return self.train_lockstep(epochs, max_steps)
 
-    def train_lockstep(self, epochs: int, max_steps: int, *, quiet: bool = True) -> Curves:
+    def train_lockstep(self, epochs: int, max_steps: int) -> Curves:
         """Every run starts episode ``e`` together; ``epoch`` advances for all runs at once."""
         steps = np.empty((self.runs, epochs), dtype=np.int64)
         success = np.zeros((self.runs, epochs), dtype=bool)
-        for e in progress(range(epochs), desc=self.label, quiet=quiet):
+        for e in progress(range(epochs), desc=self.label):
             steps[:, e], success[:, e] = self._episode(max_steps)
             self.epoch += 1
         return Curves(steps, success)
@@ -243,7 +243,6 @@ def run_sequence(
     epochs: int,
     max_steps: int,
     *,
-    quiet: bool = True,
     desc: str = "",
     start: Callable[[int, Any], Any] | None = None,
 ) -> Curves:
@@ -253,8 +252,7 @@ def run_sequence(
         agent: the learner (its ``set_task`` takes each task; a ``(n_boundary,)`` ``q_B`` for the LMDP agents).
         tasks: the tasks in presentation order.
         epochs, max_steps: episodes per task and step limit per episode.
-        quiet: no progress bar over the tasks (default).
-        desc: the progress bar's label (default the agent's class name).
+        desc: the label of the progress bar over the tasks (default the agent's class name).
         start: ``start(j, task)`` returns the initial estimate of task ``j``, passed to
             ``agent.set_task(task, estimate)``; called just before the task is set. Default: the agent's
             own blank slate.
@@ -263,12 +261,11 @@ def run_sequence(
         :class:`Curves` with ``steps`` / ``success`` of shape ``(runs, len(tasks) * epochs)``.
     """
     parts = []
-    for j, task in enumerate(
-        progress(tasks, total=len(tasks), desc=desc or type(agent).__name__, quiet=quiet)
-    ):
+    for j, task in enumerate(progress(tasks, total=len(tasks), desc=desc or type(agent).__name__)):
         if start is None:
             agent.set_task(task)
         else:
             agent.set_task(task, start(j, task))
-        parts.append(agent.train(epochs, max_steps))
+        with quiet_progress():  # one bar over the tasks, none per task
+            parts.append(agent.train(epochs, max_steps))
     return Curves.concatenate(parts)

@@ -18,7 +18,7 @@ from hlmdp.agents.base import run_sequence
 from hlmdp.agents.zlearning import ZLearning
 from hlmdp.lmdp import LMDP
 from hlmdp.tasks import TaskBasis
-from hlmdp.utils import as_generator
+from hlmdp.utils import as_generator, quiet_progress
 
 __all__ = ["INITS", "MLMDPResult", "offline_mlmdp"]
 
@@ -93,7 +93,6 @@ def offline_mlmdp(
     max_steps: int = 100,
     runs: int = 1,
     seed: int | np.random.Generator | None = None,
-    quiet: bool | None = None,
     **agent_options: Any,
 ) -> MLMDPResult:
     """The offline multitask LMDP (Alg. 1) over a sequence of tasks, batched over ``runs``.
@@ -121,7 +120,6 @@ def offline_mlmdp(
         max_steps: step limit per episode.
         runs: independent runs advanced together.
         seed: int, Generator or None.
-        quiet: no progress bar over the tasks (default True).
         **agent_options: passed to :class:`hlmdp.agents.ZLearning` (``sampling``, ``weighted``, ``alpha0``,
             ``decay``).
 
@@ -148,9 +146,8 @@ def offline_mlmdp(
         init_error[:, j] = np.linalg.norm(np.broadcast_to(z0_I, (runs, nI)) - z_star[:, j], axis=1)
         return z0
 
-    curves = run_sequence(
-        agent, list(Q.T), epochs, max_steps, quiet=True if quiet is None else quiet, start=start
-    )
+    with quiet_progress():  # one step of its callers' loops: no progress bar of its own
+        curves = run_sequence(agent, list(Q.T), epochs, max_steps, start=start)
     return MLMDPResult(
         steps=curves.steps,
         success=curves.success,

@@ -466,12 +466,12 @@ class OnlineMLMDP(ZLearning):
         a = learning_rate(self.epoch[r], self.alpha0, self.decay)
         z_l[r, t] += a * (target - z_l[r, t])
 
-    def train(self, epochs: int, max_steps: int, *, quiet: bool = True, overlap: bool = False) -> Curves:
+    def train(self, epochs: int, max_steps: int, *, overlap: bool = False) -> Curves:
         """As :meth:`ZLearning.train`; ``overlap=True`` is refused with ``higher="learned"`` (the higher
         layers' transitions are tracked per episode)."""
         if overlap and self.z_up:
             raise ValueError("overlap=True is not supported with higher='learned'; use overlap=False")
-        return super().train(epochs, max_steps, quiet=quiet, overlap=overlap)
+        return super().train(epochs, max_steps, overlap=overlap)
 
     def _episode(self, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
         for at in self._at:  # every layer starts the episode nowhere: its first state is read at a consult

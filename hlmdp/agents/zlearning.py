@@ -211,13 +211,12 @@ class ZLearning(BatchedLearner):
         """Called after each batched update with the active runs, states, next states and rates (no-op)."""
 
     # --------------------------------------------------------------------------------- training
-    def train(self, epochs: int, max_steps: int, *, quiet: bool = True, overlap: bool = False) -> Curves:
+    def train(self, epochs: int, max_steps: int, *, overlap: bool = False) -> Curves:
         """Run ``epochs`` episodes per run; return the learning curves ``(runs, epochs)``.
 
         Args:
             epochs: episodes per run.
             max_steps: step limit per episode.
-            quiet: no progress bar (default).
             overlap: ``False`` (default) -- epochs in lockstep: every run starts episode ``e`` together,
                 finished runs wait (masked out) for the slowest, and ``self.epoch`` advances for all runs
                 at once. ``True`` -- each run starts its next episode as soon as its last one ended
@@ -228,8 +227,8 @@ class ZLearning(BatchedLearner):
         epochs, max_steps = self.check_train(epochs, max_steps)
         self.z = np.ascontiguousarray(self.z, dtype=np.float64)
         if overlap:
-            return self._train_overlapped(epochs, max_steps, quiet)
-        return self.train_lockstep(epochs, max_steps, quiet=quiet)
+            return self._train_overlapped(epochs, max_steps)
+        return self.train_lockstep(epochs, max_steps)
 
     def _step(self, idx: np.ndarray, s: np.ndarray, alpha: np.ndarray) -> np.ndarray:
         """One batched transition and update for runs ``idx`` at states ``s``; returns ``s_next``."""
@@ -318,7 +317,7 @@ class ZLearning(BatchedLearner):
                 s = s_next
         return steps, success
 
-    def _train_overlapped(self, epochs: int, max_steps: int, quiet: bool) -> Curves:
+    def _train_overlapped(self, epochs: int, max_steps: int) -> Curves:
         nI, rng = self.n_interior, self.rng
         steps = np.full((self.runs, epochs), max_steps, dtype=np.int64)
         success = np.zeros((self.runs, epochs), dtype=bool)
@@ -327,7 +326,7 @@ class ZLearning(BatchedLearner):
         t = np.zeros(self.runs, dtype=np.int64)  # steps so far in each active run's episode
         done = np.zeros(self.runs, dtype=np.int64)  # episodes finished in this call
         rate = learning_rate(np.arange(int(self.epoch.max()) + epochs + 1), self.alpha0, self.decay)
-        bar = progress(total=self.runs * epochs, desc="z-learning", quiet=quiet)
+        bar = progress(total=self.runs * epochs, desc="z-learning")
         while idx.size:
             s_prev = s
             s = self._step(idx, s, rate[self.epoch[idx]])

@@ -37,7 +37,7 @@ class CityHierarchyConfig(Config):
     highers: tuple[Literal["exact", "learned"], ...] = ("exact", "learned")
 
 
-def run(config: CityHierarchyConfig, seeds, *, quiet):
+def run(config: CityHierarchyConfig, seeds):
     lm = city()
     room = np.asarray(lm.meta["room"])
     for r in config.rooms:
@@ -48,7 +48,7 @@ def run(config: CityHierarchyConfig, seeds, *, quiet):
     named = {layer_name(s): hier[tuple(s)] for s in config.hierarchies}
     agents = compare(
         lm, tasks, named, config.highers, seeds, epochs=config.epochs, max_steps=config.max_steps,
-        nongoal=config.nongoal, quiet=quiet,
+        nongoal=config.nongoal,
     )  # fmt: skip
     optimal = [expected_episode_steps(lm, lm.solve(q), q, config.max_steps)["mean_steps"] for q in tasks]
     return {"agents": agents, "optimal_steps": optimal, "rooms": list(config.rooms)}

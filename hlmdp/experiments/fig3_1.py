@@ -75,7 +75,7 @@ def _panel(lm, goals, weights) -> list[dict]:
     return out
 
 
-def run(config: Fig31Config, seeds: list[int], *, quiet: bool) -> dict:
+def run(config: Fig31Config, seeds: list[int]) -> dict:
     goals = config.goals
     uniform = corridor(config.n)
     drift = corridor(config.n, drift=THESIS_DRIFT)

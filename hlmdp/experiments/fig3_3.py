@@ -145,7 +145,7 @@ def _summaries(per_seed: list[dict], names: list[str], epochs: int) -> dict:
     return res
 
 
-def run_seed(config: Fig33Config, seed: int, *, quiet: bool) -> dict:
+def run_seed(config: Fig33Config, seed: int) -> dict:
     """One seed: every agent's statistics (``weighted``, and ``literal`` when asked) for :func:`combine`."""
     lm = four_rooms()
     tasks = corner_goals(lm, config.tasks)

@@ -66,7 +66,7 @@ class Fig34Config(Config):
     boundary_prior: Literal["interpolated", "known"] = "known"
 
 
-def run_seed(config: Fig34Config, seed: int, *, quiet: bool) -> dict:
+def run_seed(config: Fig34Config, seed: int) -> dict:
     """One seed's ``runs`` runs: ``init_error`` and ``mean_steps`` ``(runs,)``, ``success`` and ``pearson_r``."""
     lm = four_rooms()
     q_B = lm.goal([lm.meta["corners"][config.task]])
@@ -90,7 +90,7 @@ def run_seed(config: Fig34Config, seed: int, *, quiet: bool) -> dict:
         decay=config.decay,
     )
     agent.set_task(q_B, z0=z0)
-    curves = agent.train(config.epochs, config.max_steps, quiet=quiet)
+    curves = agent.train(config.epochs, config.max_steps)
     ms = curves.steps.mean(axis=1)
     return {
         "init_error": err,

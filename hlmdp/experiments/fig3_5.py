@@ -61,7 +61,7 @@ def _describe(lm, rooms, D) -> dict:
     }
 
 
-def run(config: Fig35Config, seeds: list[int], *, quiet: bool) -> dict:
+def run(config: Fig35Config, seeds: list[int]) -> dict:
     base = four_rooms()
     rooms = base.meta["rooms"]
     Z_uniform = TaskBasis.from_lmdp(base).Z

@@ -58,14 +58,14 @@ def _record(ks, fits) -> dict:
     }
 
 
-def independent_fits(Z: np.ndarray, ks, max_iter: int, quiet: bool, **nmf_options) -> list:
+def independent_fits(Z: np.ndarray, ks, max_iter: int, **nmf_options) -> list:
     """One NMF per ``k`` from the thesis' start (``nndsvdar``), each on its own."""
-    return [fit_nmf(Z, k, max_iter, **nmf_options) for k in progress(ks, desc="NMF k", quiet=quiet)]
+    return [fit_nmf(Z, k, max_iter, **nmf_options) for k in progress(ks, desc="NMF k")]
 
 
-def fit_curve(Z: np.ndarray, ks, max_iter: int, quiet: bool, **nmf_options) -> dict:
+def fit_curve(Z: np.ndarray, ks, max_iter: int, **nmf_options) -> dict:
     """The independent fits' curve (``k``, ``recon_error``, ``kl_divergence``, ``frobenius``, ``n_iter``)."""
-    return _record(ks, independent_fits(Z, ks, max_iter, quiet, **nmf_options))
+    return _record(ks, independent_fits(Z, ks, max_iter, **nmf_options))
 
 
 def _increases(ks, err) -> list[dict]:
@@ -73,12 +73,12 @@ def _increases(ks, err) -> list[dict]:
     return [{"from_k": ks[i], "to_k": ks[i + 1], "by": float(err[i + 1] - err[i])} for i in inc]
 
 
-def run(config: Fig36Config, seeds: list[int], *, quiet: bool) -> dict:
+def run(config: Fig36Config, seeds: list[int]) -> dict:
     lm = four_rooms()
     Z = TaskBasis.from_lmdp(lm).Z
     ks = list(range(config.k_min, config.k_max + 1))
     t0 = time.perf_counter()
-    fits = independent_fits(Z, ks, config.max_iter, quiet)
+    fits = independent_fits(Z, ks, config.max_iter)
     indep = _record(ks, fits)
     t1 = time.perf_counter()
     # the monotone path: warm-started from k - 1, or the independent fit at k where that is lower
@@ -109,7 +109,7 @@ def run(config: Fig36Config, seeds: list[int], *, quiet: bool) -> dict:
     if config.check_k_max >= 3:
         # Sensitivity: the same curve with a larger NMF budget, to tell steps of Z from unconverged fits.
         kc = list(range(1, config.check_k_max + 1))
-        chk = fit_curve(Z, kc, config.check_max_iter, quiet, tol=config.check_tol)
+        chk = fit_curve(Z, kc, config.check_max_iter, tol=config.check_tol)
         ec = np.asarray(chk["recon_error"])
         out["check"] = {
             "max_iter": config.check_max_iter,

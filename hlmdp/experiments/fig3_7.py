@@ -49,7 +49,7 @@ class Fig37Config(Config):
     max_iter: int = 100
 
 
-def run(config: Fig37Config, seeds: list[int], *, quiet: bool) -> dict:
+def run(config: Fig37Config, seeds: list[int]) -> dict:
     lm = four_rooms()
     full = TaskBasis.from_lmdp(lm)
     names = list(config.tasks)

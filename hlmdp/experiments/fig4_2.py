@@ -59,14 +59,14 @@ def tasks_for(lm, names, goals):
     raise ValueError(f"goals must be 'corner' or 'room', got {goals!r}")
 
 
-def run_agents(cfg: Fig42Config, seeds, quiet, lm=None, hierarchies=None):
+def run_agents(cfg: Fig42Config, seeds, lm=None, hierarchies=None):
     lm = lm or four_rooms()
     tasks = tasks_for(lm, cfg.tasks, cfg.goals)
     ss = np.random.SeedSequence(seeds)
     R, E, T = len(seeds), cfg.epochs, cfg.max_steps
     out, library_steps = {}, {}
     if "flat" in cfg.agents:
-        c = run_sequence(ZLearning(lm, R, seed=ss), tasks, E, T, quiet=quiet, desc="flat")
+        c = run_sequence(ZLearning(lm, R, seed=ss), tasks, E, T, desc="flat")
         out["flat"] = step_summary(c.steps, c.success, E, last30=False)
     hierarchies = hierarchies if hierarchies is not None else {}
     for k in cfg.ks:
@@ -91,7 +91,7 @@ def run_agents(cfg: Fig42Config, seeds, quiet, lm=None, hierarchies=None):
                 read=cfg.read,
                 consult=cfg.consult,
             )
-            c = run_sequence(agent, tasks, E, T, quiet=quiet, desc=name)
+            c = run_sequence(agent, tasks, E, T, desc=name)
             out[name] = step_summary(c.steps, c.success, E, last30=False)
     optimal = [expected_episode_steps(lm, lm.solve(q), q, T)["mean_steps"] for q in tasks]
     return {
@@ -103,8 +103,8 @@ def run_agents(cfg: Fig42Config, seeds, quiet, lm=None, hierarchies=None):
     }
 
 
-def run(config: Fig42Config, seeds, *, quiet):
-    return run_agents(config, seeds, quiet)
+def run(config: Fig42Config, seeds):
+    return run_agents(config, seeds)
 
 
 def plot(record):
@@ -163,7 +163,7 @@ class Fig42SensitivityConfig(Fig42Config):
                 raise SettingsError(f"{name} names no setting(s) {unknown}; settings: {allowed}")
 
 
-def run_sensitivity(config: Fig42SensitivityConfig, seeds, *, quiet):
+def run_sensitivity(config: Fig42SensitivityConfig, seeds):
     lm = four_rooms()
     hierarchies: dict = {}
     base = replace(config, factors={}, combination={})
@@ -177,7 +177,7 @@ def run_sensitivity(config: Fig42SensitivityConfig, seeds, *, quiet):
     out = {}
     for name, change in variants.items():
         cfg = replace(base, **change)
-        res = run_agents(cfg, seeds, quiet, lm=lm, hierarchies=hierarchies)
+        res = run_agents(cfg, seeds, lm=lm, hierarchies=hierarchies)
         agents = {a.split("_")[0]: r for a, r in res["agents"].items()}  # one weighting per variant
         out[name] = {
             "change": change,

@@ -36,7 +36,7 @@ class Fig42ContinueConfig(Config):
     highers: tuple[Literal["exact", "learned"], ...] = ("exact", "learned")
 
 
-def run(config: Fig42ContinueConfig, seeds, *, quiet):
+def run(config: Fig42ContinueConfig, seeds):
     lm = four_rooms()
     named = {layer_name([k], "k"): Hierarchy.build(lm, [k]) for k in config.ks}
     out = {}
@@ -44,7 +44,7 @@ def run(config: Fig42ContinueConfig, seeds, *, quiet):
         tasks = tasks_for(lm, config.tasks, goals)
         agents = compare(
             lm, tasks, named, config.highers, seeds, epochs=config.epochs, max_steps=config.max_steps,
-            nongoal=config.nongoal, quiet=quiet,
+            nongoal=config.nongoal,
         )  # fmt: skip
         optimal = [expected_episode_steps(lm, lm.solve(q), q, config.max_steps)["mean_steps"] for q in tasks]
         out[goals] = {"agents": agents, "optimal_steps": optimal}

@@ -54,7 +54,7 @@ def stationary_exact(P: np.ndarray) -> np.ndarray:
     return np.linalg.solve(A, b)[..., 0]
 
 
-def run_seed(config: Fig43Config, seed: int, *, quiet: bool) -> dict:
+def run_seed(config: Fig43Config, seed: int) -> dict:
     """One seed's matrices: ``direct`` / ``inverse`` errors ``(n_matrices, n_iter + 1)`` and ``lam2``."""
     n_iter, size, delta = config.n_iter, config.size, config.delta
     rng = np.random.default_rng(seed)
@@ -62,7 +62,7 @@ def run_seed(config: Fig43Config, seed: int, *, quiet: bool) -> dict:
     x_star = stationary_exact(P)
     x0 = rng.random((P.shape[0], size))
     direct, inverse = [], []
-    for i in progress(range(P.shape[0]), desc=f"fig4_3 seed {seed}", quiet=quiet):
+    for i in progress(range(P.shape[0]), desc=f"fig4_3 seed {seed}"):
         d = stationary_power(P[i], x0[i], n_iter)
         v = stationary_inverse_power(P[i], x0[i], n_iter, delta=delta)
         direct.append(np.linalg.norm(d - x_star[i], axis=1))

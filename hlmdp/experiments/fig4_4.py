@@ -35,12 +35,12 @@ class Fig44Config(Config):
     max_iter: int = 100
 
 
-def run(config: Fig44Config, seeds: list[int], *, quiet: bool) -> dict:
+def run(config: Fig44Config, seeds: list[int]) -> dict:
     Z = TaskBasis.from_lmdp(four_rooms()).Z
     ks = list(range(config.k_min, config.k_max + 1))
     out = {"k": ks, "mean_d": [], "median_d": [], "min_d": [], "frac_dominant": []}
     t0 = time.perf_counter()
-    for k in progress(ks, desc="NMF k", quiet=quiet):
+    for k in progress(ks, desc="NMF k"):
         d = st.orthogonality(fit_nmf(Z, k, config.max_iter).D_)
         out["mean_d"].append(float(d.mean()))
         out["median_d"].append(float(np.median(d)))

@@ -50,7 +50,7 @@ def _fit(Z: np.ndarray, k: int, max_iter: int) -> np.ndarray:
     return fit_nmf(Z, k, max_iter).D_
 
 
-def run(config: Fig51Config, seeds: list[int], *, quiet: bool) -> dict:
+def run(config: Fig51Config, seeds: list[int]) -> dict:
     mi = config.max_iter
     out: dict = {}
     lm = nested_rooms()

@@ -38,7 +38,7 @@ def _ranks(score: np.ndarray, items: np.ndarray) -> list[int]:
     return [int(np.flatnonzero(order == i)[0]) for i in items]
 
 
-def run(config: Fig52Config, seeds: list[int], *, quiet: bool) -> dict:
+def run(config: Fig52Config, seeds: list[int]) -> dict:
     lm = four_rooms()
     Z = TaskBasis.from_lmdp(lm).Z
     k, top = config.k, config.top

@@ -44,16 +44,16 @@ def _purity(lm, h, layer):
     return out, V
 
 
-def run(config: Fig63Config, seeds, *, quiet):
+def run(config: Fig63Config, seeds):
     lm = city()
     res = {"deep": {}, "shallow": {}}
     proj = {"deep": {}, "shallow": {}}
     deep = Hierarchy.build(lm, list(config.deep))
-    for layer in progress(range(deep.depth), desc="deep layers", quiet=quiet):
+    for layer in progress(range(deep.depth), desc="deep layers"):
         k = deep.libraries[layer].k
         res["deep"][str(k)], V = _purity(lm, deep, layer)
         proj["deep"][str(k)] = V[: config.draw]
-    for k in progress(config.shallow, desc="shallow", quiet=quiet):
+    for k in progress(config.shallow, desc="shallow"):
         h = Hierarchy.build(lm, [k])
         res["shallow"][str(k)], V = _purity(lm, h, 0)
         proj["shallow"][str(k)] = V[: config.draw]

@@ -41,7 +41,7 @@ def _name(sizes):
     return "flat" if not sizes else "L" + "-".join(map(str, sizes))
 
 
-def run(config: Fig64Config, seeds, *, quiet):
+def run(config: Fig64Config, seeds):
     lm = ring(config.n)
     tasks = [lm.goal(lm.meta["tasks"][t]) for t in config.tasks]
     ss = np.random.SeedSequence(seeds)
@@ -69,7 +69,7 @@ def run(config: Fig64Config, seeds, *, quiet):
                 agent = OnlineMLMDP(lm, R, hierarchies[tuple(sizes)], seed=ss, weighting=weighting)
             else:
                 agent = ZLearning(lm, R, seed=ss)
-            c = run_sequence(agent, tasks, E, cap, quiet=quiet, desc=f"{name} cap {cap}")
+            c = run_sequence(agent, tasks, E, cap, desc=f"{name} cap {cap}")
             agents[name] = step_summary(c.steps, c.success, E)
         optimal = [expected_episode_steps(lm, lm.solve(q), q, cap)["mean_steps"] for q in tasks]
         out[str(cap)] = {"agents": agents, "optimal_steps": optimal}

@@ -30,7 +30,7 @@ from hlmdp.experiment import Config, Experiment
 from hlmdp.experiments.common import plot_curve, pyplot, step_summary, task_boundaries
 from hlmdp.hierarchy import Hierarchy
 from hlmdp.lmdp import LMDP
-from hlmdp.utils import progress
+from hlmdp.utils import progress, quiet_progress
 
 Higher = Literal["exact", "learned"]
 
@@ -81,7 +81,6 @@ def compare(
     epochs: int,
     max_steps: int,
     nongoal: str,
-    quiet: bool,
     **online,
 ) -> dict:
     """Flat z-learning and every ``hierarchies[name]`` under every mode in ``highers`` on one task sequence.
@@ -94,14 +93,15 @@ def compare(
     R = len(seeds)
     agents: dict[str, dict] = {}
     runs = [("flat", None, None)] + [(n, h, m) for n, h in hierarchies.items() for m in highers]
-    for name, h, mode in progress(runs, total=len(runs), desc="agents", quiet=quiet):
+    for name, h, mode in progress(runs, total=len(runs), desc="agents"):
         t0 = time.perf_counter()
         if h is None:
             agent = ZLearning(lm, R, seed=ss, nongoal=nongoal)
         else:
             agent = OnlineMLMDP(lm, R, h, seed=ss, nongoal=nongoal, higher=mode, **online)
             name = f"{name}_{mode}"
-        c = run_sequence(agent, tasks, epochs, max_steps, quiet=True)
+        with quiet_progress():  # the one bar is over the agents
+            c = run_sequence(agent, tasks, epochs, max_steps)
         agents[name] = step_summary(c.steps, c.success, epochs) | {"seconds": time.perf_counter() - t0}
     flat = agents["flat"]["mean_steps"]
     for a in agents.values():
@@ -109,14 +109,14 @@ def compare(
     return agents
 
 
-def run(config: Fig64ContinueConfig, seeds, *, quiet):
+def run(config: Fig64ContinueConfig, seeds):
     lm = ring(config.n)
     tasks = [lm.goal(lm.meta["tasks"][t]) for t in config.tasks]
     hier = prefix_hierarchies(lm, config.hierarchies)
     named = {layer_name(s): hier[tuple(s)] for s in config.hierarchies}
     agents = compare(
         lm, tasks, named, config.highers, seeds, epochs=config.epochs, max_steps=config.max_steps,
-        nongoal=config.nongoal, quiet=quiet, weighting=config.weighting, consult=config.consult,
+        nongoal=config.nongoal, weighting=config.weighting, consult=config.consult,
     )  # fmt: skip
     optimal = [expected_episode_steps(lm, lm.solve(q), q, config.max_steps)["mean_steps"] for q in tasks]
     return {"agents": agents, "optimal_steps": optimal, "tasks": list(config.tasks)}

@@ -15,7 +15,7 @@ def test_dmc_benchmark_layout(tmp_path):
     exp = find_experiments()["dmc_benchmark"]
     assert exp.settings(quick=True).episodes == 3 and exp.config.episodes == 50
     over = {"episodes": 2, "max_steps": 40, "mppi_samples": 8, "mppi_horizon": 5}
-    rec = run_experiment(exp, tmp_path, quick=True, overrides=over, quiet=True)
+    rec = run_experiment(exp, tmp_path, quick=True, overrides=over)
     res = json.loads((tmp_path / "dmc_benchmark.json").read_text())["results"]
     assert res == json.loads(json.dumps(rec["results"]))
     tasks, pols = (

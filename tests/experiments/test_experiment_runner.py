@@ -12,7 +12,7 @@ TOY = textwrap.dedent(
     import matplotlib.pyplot as plt
     from hlmdp.experiment import Experiment
 
-    def run_seed(config, seed, *, quiet):
+    def run_seed(config, seed):
         rng = np.random.default_rng(seed)
         return {"x": rng.standard_normal(config["n"]).tolist()}
 
@@ -20,8 +20,8 @@ TOY = textwrap.dedent(
         xs = np.array([p["x"] for p in per_seed])
         return {"mean": xs.mean(axis=0), "sd": xs.std(axis=0)}
 
-    def run(config, seeds, *, quiet):
-        return combine(config, [run_seed(config, s, quiet=quiet) for s in seeds])
+    def run(config, seeds):
+        return combine(config, [run_seed(config, s) for s in seeds])
 
     def plot(record):
         fig, ax = plt.subplots()
@@ -50,7 +50,7 @@ def toy_dir(tmp_path, monkeypatch):
 def test_run_writes_json_and_png(toy_dir, tmp_path):
     exps = find_experiments(toy_dir)
     assert set(exps) == {"toy_seeded", "toy_whole"}
-    rec = run_experiment(exps["toy_whole"], tmp_path / "out", quiet=True)
+    rec = run_experiment(exps["toy_whole"], tmp_path / "out")
     on_disk = json.loads((tmp_path / "out" / "toy_whole.json").read_text())
     assert on_disk["seeds"] == [0, 1] and on_disk["config"]["n"] == 4
     assert len(on_disk["results"]["mean"]) == 4 and "numpy" in on_disk["versions"]
@@ -60,8 +60,8 @@ def test_run_writes_json_and_png(toy_dir, tmp_path):
 
 def test_per_seed_backends_identical_and_resumable(toy_dir, tmp_path):
     exp = find_experiments(toy_dir)["toy_seeded"]
-    a = run_experiment(exp, tmp_path / "a", quiet=True)
-    b = run_experiment(exp, tmp_path / "b", quiet=True, backend="process", workers=2)
+    a = run_experiment(exp, tmp_path / "a")
+    b = run_experiment(exp, tmp_path / "b", backend="process", workers=2)
     assert (
         json.loads((tmp_path / "a" / "toy_seeded.json").read_text())["results"]
         == json.loads((tmp_path / "b" / "toy_seeded.json").read_text())["results"]
@@ -70,7 +70,7 @@ def test_per_seed_backends_identical_and_resumable(toy_dir, tmp_path):
     cells = sorted((tmp_path / "a" / ".cells" / "toy_seeded").rglob("seed*.json"))
     assert [c.stem for c in cells] == ["seed0", "seed1", "seed2"]
     # a quick run has other settings, so it must not reuse the full run's cells
-    q = run_experiment(exp, tmp_path / "a", quick=True, quiet=True)
+    q = run_experiment(exp, tmp_path / "a", quick=True)
     assert len(q["results"]["mean"]) == 2
 
 

@@ -112,7 +112,7 @@ def test_finding_experiments_leaves_sys_path_alone(tmp_path):
     d.mkdir()
     (d / "one.py").write_text(
         "from hlmdp.experiment import Experiment\n"
-        "EXPERIMENT = Experiment(id='one', title='t', run=lambda c, s, quiet: {}, config={'seeds': 1})\n"
+        "EXPERIMENT = Experiment(id='one', title='t', run=lambda c, s: {}, config={'seeds': 1})\n"
     )
     assert set(find_experiments(d)) == {"one"}
     assert sys.path == before

@@ -15,7 +15,7 @@ def experiments():
 
 @pytest.mark.parametrize("exp_id", IDS)
 def test_quick_smoke(experiments, exp_id, tmp_path):
-    rec = run_experiment(experiments[exp_id], tmp_path, quick=True, quiet=True)
+    rec = run_experiment(experiments[exp_id], tmp_path, quick=True)
     assert (tmp_path / f"{exp_id}.json").exists() and (tmp_path / f"{exp_id}.png").exists()
     json.loads((tmp_path / f"{exp_id}.json").read_text())
     r = rec["results"]

@@ -11,6 +11,7 @@ import pytest
 
 from hlmdp import parallel
 from hlmdp.domains import four_rooms
+from hlmdp.utils import quiet_default, quiet_progress
 
 
 def work(config):
@@ -23,8 +24,8 @@ def work(config):
 
 def test_serial_and_process_identical():
     cells = [{"seed": s} for s in range(6)]
-    a = parallel.map(work, cells, backend="serial", quiet=True)
-    b = parallel.map(work, cells, backend="process", workers=2, quiet=True)
+    a = parallel.map(work, cells, backend="serial")
+    b = parallel.map(work, cells, backend="process", workers=2)
     assert a == b  # bit for bit: floats compare exactly
     assert a[0] != a[1]
 
@@ -33,7 +34,23 @@ def test_serial_and_process_identical():
 def test_optional_backends_identical(cluster):
     # on the session's local cluster (tests/parallel/conftest.py): 2 CPUs, started once
     cells = [{"seed": s} for s in range(4)]
-    assert parallel.map(work, cells, backend=cluster, quiet=True) == parallel.map(work, cells, quiet=True)
+    assert parallel.map(work, cells, backend=cluster) == parallel.map(work, cells)
+
+
+def _worker_quiet(_: int) -> bool:
+    return quiet_default()
+
+
+@pytest.mark.parametrize("quiet", [True, False])
+@pytest.mark.parametrize("cluster", ["dask"], indirect=True)
+def test_workers_get_the_parents_progress_setting(cluster, quiet):
+    # The cluster's workers were started before the context was set, so they only see it if it is sent;
+    # one of the two settings differs from the workers' own environment default.
+    with quiet_progress(quiet):
+        assert parallel.map(_worker_quiet, [0, 1], backend=cluster) == [quiet, quiet]
+        assert (
+            parallel.map(_worker_quiet, [0, 1], backend=parallel.Backend("process", workers=2)) == [quiet] * 2
+        )
 
 
 def test_bad_backend_and_workers():
@@ -59,7 +76,7 @@ SCRIPT = textwrap.dedent(
 
     if __name__ == "__main__":
         cells = {f"c{i}": {"i": i, "sleep": 0.3} for i in range(8)}
-        res = parallel.sweep(slow, cells, sys.argv[1], quiet=True)
+        res = parallel.sweep(slow, cells, sys.argv[1])
         print(sorted(res.values()))
     """
 )
@@ -101,10 +118,10 @@ def _double(config):
 
 
 def test_sweep_reruns_changed_cells_and_returns_json_types(tmp_path):
-    a = parallel.sweep(_double, {"a": {"x": 1}}, tmp_path, quiet=True)
-    b = parallel.sweep(_double, {"a": {"x": 1}}, tmp_path, quiet=True)  # resumed
+    a = parallel.sweep(_double, {"a": {"x": 1}}, tmp_path)
+    b = parallel.sweep(_double, {"a": {"x": 1}}, tmp_path)  # resumed
     assert a == b == {"a": {"v": ["inf", 2.0]}}
-    c = parallel.sweep(_double, {"a": {"x": 5}}, tmp_path, quiet=True)  # config changed: run again
+    c = parallel.sweep(_double, {"a": {"x": 5}}, tmp_path)  # config changed: run again
     assert c == {"a": {"v": ["inf", 10.0]}}
 
 
@@ -115,7 +132,7 @@ def _blas_threads(_):
 
 
 def test_process_workers_pin_blas_to_one_thread():
-    assert parallel.map(_blas_threads, [0, 1], backend="process", workers=2, quiet=True) == [[1], [1]]
+    assert parallel.map(_blas_threads, [0, 1], backend="process", workers=2) == [[1], [1]]
 
 
 def test_backend_flags_parse_into_one_backend():

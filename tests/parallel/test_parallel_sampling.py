@@ -24,7 +24,7 @@ def assert_same_graph(a, b):
 
 def build(**kw):
     s = tiny_settings(samples=8, chunk=kw.pop("chunk", 4))
-    return build_graph(TINY, s, name="tiny", cache=False, quiet=True, **kw)
+    return build_graph(TINY, s, name="tiny", cache=False, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +62,7 @@ def test_a_started_ray_cluster_is_reused(ray_cluster):
     import ray  # optional extra (the fixture skips without it)
 
     assert ray.is_initialized() and not parallel.init_ray(workers=2)  # already running: not started again
-    assert parallel.map(negate, [1, 2], backend=ray_cluster, quiet=True) == [-1, -2]
+    assert parallel.map(negate, [1, 2], backend=ray_cluster) == [-1, -2]
     assert ray.is_initialized()  # a map on a running cluster leaves it running
 
 
@@ -130,7 +130,7 @@ def test_simulator_threads_follow_hlmdp_threads(monkeypatch):
     assert _threads(None) == 3
     monkeypatch.delenv("HLMDP_THREADS")
     # parallel workers pin MuJoCo to one thread
-    assert parallel.map(_threads, [0, 1], backend="process", workers=2, quiet=True) == [1, 1]
+    assert parallel.map(_threads, [0, 1], backend="process", workers=2) == [1, 1]
 
 
 def test_demo_cli_samples_on_a_process_pool(tmp_path, monkeypatch):
@@ -149,9 +149,9 @@ def test_demo_cli_samples_on_a_process_pool(tmp_path, monkeypatch):
     assert rc == 0
     g = json.loads((out / "summary.json").read_text())["graph"]
     assert g["backend"] == "process" and g["workers"] == 2 and g["chunks"] == 10  # 625 cells / 64
-    ref = discretise("point_mass_open", samples=8, cache=False, quiet=True)
+    ref = discretise("point_mass_open", samples=8, cache=False)
     assert g["key"] == ref.key[:16]
-    cached = discretise("point_mass_open", samples=8, quiet=True)  # the demo's graph, from the cache
+    cached = discretise("point_mass_open", samples=8)  # the demo's graph, from the cache
     assert cached.from_cache
     assert (cached.counts != ref.counts).nnz == 0
     for k in ref.samples:
@@ -166,7 +166,7 @@ def test_evaluate_cli_builds_the_policy_graph_on_a_process_pool(tmp_path, monkey
     args = ["evaluate", "hlmdp/PointMassOpenMacro-v0", "--policy", "lmdp", "--episodes", "1", "--seeds", "2",
             "--quiet", "--backend", "process", "--workers", "2"]  # fmt: skip
     assert cli_main(args) == 0
-    g = discretise("point_mass_open", quiet=True)  # the policy's graph, from the cache the CLI wrote
+    g = discretise("point_mass_open")  # the policy's graph, from the cache the CLI wrote
     assert g.from_cache and g.report["backend"] == "process" and g.report["workers"] == 2
     # a grid env has no graph to sample: the flags are accepted and change nothing
     assert cli_main(["evaluate", "hlmdp/FourRooms-v0", "--episodes", "1", "--seeds", "1", "--quiet",
@@ -177,12 +177,12 @@ def _build_cached(cache_root):
     import os
 
     os.environ["HLMDP_CACHE"] = cache_root
-    g = build_graph(TINY, tiny_settings(samples=8), name="tiny", quiet=True)
+    g = build_graph(TINY, tiny_settings(samples=8), name="tiny")
     return g.from_cache, g.key
 
 
 def test_concurrent_builds_of_one_graph_sample_it_once(tmp_path):
     """Two processes asking for the same uncached graph: one samples it, the other waits and loads it."""
-    got = parallel.map(_build_cached, [str(tmp_path)] * 2, backend="process", workers=2, quiet=True)
+    got = parallel.map(_build_cached, [str(tmp_path)] * 2, backend="process", workers=2)
     assert sorted(f for f, _ in got) == [False, True] and got[0][1] == got[1][1]
     assert len(list((tmp_path / "mujoco").glob("tiny-*.npz"))) == 1

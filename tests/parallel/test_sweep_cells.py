@@ -45,12 +45,12 @@ def test_replaced_cells_are_recomputed(tmp_path, replacement, why):
 def test_a_replaced_seed_cell_is_recomputed_before_combine(tmp_path):
     exp = Experiment(
         id="toy", title="toy", config={"seeds": 2},
-        run_seed=lambda config, seed, quiet: {"x": seed + 1},
+        run_seed=lambda config, seed: {"x": seed + 1},
         combine=lambda config, per: {"total": sum(p["x"] for p in per)},
     )  # fmt: skip
-    assert run_experiment(exp, tmp_path, quiet=True)["results"] == {"total": 3}
+    assert run_experiment(exp, tmp_path)["results"] == {"total": 3}
     (cell,) = (tmp_path / ".cells").rglob("seed1.json")
     stored = json.loads(cell.read_text())
     cell.write_text(json.dumps({**stored, "result": {"y": 0}}))  # other valid JSON: combine would KeyError
     with pytest.warns(CellWarning, match="seed1.json is edited or replaced"):
-        assert run_experiment(exp, tmp_path, quiet=True)["results"] == {"total": 3}
+        assert run_experiment(exp, tmp_path)["results"] == {"total": 3}
