@@ -4,12 +4,12 @@ Rows (``python -m benchmarks --only parallel``):
 
 * ``pool ceiling tasks/s (2 workers)``: pure-Python busy loops on the same pool, 2 vs 1 worker: the best
   ratio the machine allows at the moment (on an idle 2-core machine ~2).
-* ``sweep seeds/s (2 workers)``: ``run_experiment(fig3_4, backend="process", workers=2)`` -- the per-seed
+* ``sweep seeds/s (2 workers)``: ``run_experiment(fig3_4, backend=Backend("process", workers=2))`` -- the per-seed
   form of Fig 3.4 (z-learning runs per seed) as ``hlmdp experiment fig3_4 --backend process --workers 2``
   runs it (pool start-up, per-seed JSON cells and the combine included, the plot left out) -- against the
   same with 1 worker (baseline). The two runs must give the same results (checked; the note says so).
 * ``graph sampling steps/s (2 workers)``: a cold ``point_mass_four_rooms`` graph (``build_graph(...,
-  backend="process", workers=2)``, physics steps of the macro-steps per second of sampling wall time)
+  backend=Backend("process", workers=2))``, physics steps of the macro-steps per second of sampling wall time)
   against 1 worker; the graphs must be identical (checked).
 
 On a machine shared with other jobs the ratio is bounded by the idle cores: the note reports the load and the
@@ -31,6 +31,7 @@ from hlmdp import parallel
 from hlmdp.experiment import find_experiments, run_experiment
 from hlmdp.mujoco.discretise import build_graph
 from hlmdp.mujoco.scenes import read_model, scene
+from hlmdp.parallel import Backend
 from hlmdp.utils import to_jsonable
 
 
@@ -58,7 +59,7 @@ def _sweep_rows(quick: bool) -> list[dict]:
             c0, t0 = _child_cpu(), time.perf_counter()
             rec = run_experiment(
                 exp, tmp, quick=True, seeds=seeds, overrides=overrides,
-                backend="process", workers=workers,
+                backend=Backend("process", workers=workers),
             )  # fmt: skip
             wall = time.perf_counter() - t0
             rates[workers] = seeds / wall
@@ -86,7 +87,7 @@ def _sampling_rows(quick: bool) -> list[dict]:
     for workers in (1, 2):
         c0 = _child_cpu()
         graphs[workers] = build_graph(
-            xml, settings, name=name, cache=False, backend="process", workers=workers
+            xml, settings, name=name, cache=False, backend=Backend("process", workers=workers)
         )
         cores[workers] = _cores(_child_cpu() - c0, graphs[workers].report["sampling_s"])
     rate = {w: g.report["steps_per_s"] for w, g in graphs.items()}
@@ -121,7 +122,7 @@ def _ceiling_rows(quick: bool) -> list[dict]:
     rates = {}
     for workers in (1, 2):
         t0 = time.perf_counter()
-        parallel.map(_busy, items, backend="process", workers=workers)
+        parallel.map(_busy, items, backend=Backend("process", workers=workers))
         rates[workers] = len(items) / (time.perf_counter() - t0)
     return [
         {

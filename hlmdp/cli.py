@@ -16,7 +16,7 @@ import sys
 
 from hlmdp import __version__
 from hlmdp.experiment import SettingsError, find_experiments, run_experiment
-from hlmdp.parallel import Backend
+from hlmdp.parallel import Backend, add_backend_arguments
 from hlmdp.utils import output_dir, quiet_progress
 
 __all__ = ["main"]
@@ -62,7 +62,7 @@ def _experiment(args: argparse.Namespace) -> int:
             found[i].settings(quick=args.quick, overrides=overrides)
         if args.seeds is not None and args.seeds < 1:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
-        backend = Backend(args.backend, args.workers, args.address)
+        backend = Backend.from_args(args)
         out = output_dir(args.out, what="--out folder")
     except (SettingsError, ValueError) as err:
         print(f"hlmdp experiment: {err}", file=sys.stderr)
@@ -102,11 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--dir", default=None, help="a folder of experiment modules (default: the packaged hlmdp.experiments)"
     )
     e.add_argument("--quiet", action="store_true", default=None, help="no progress bars")
-    e.add_argument(
-        "--backend", default="serial", choices=("serial", "process", "ray", "dask"), help="where seeds run"
-    )
-    e.add_argument("--workers", type=int, default=None, help="worker count for process/ray/dask")
-    e.add_argument("--address", default=None, help="ray/dask cluster address (default: start a local one)")
+    add_backend_arguments(e, what="each seed")
     e.set_defaults(func=_experiment)
     for name, (modname, help_) in _PLUGINS.items():
         sp = sub.add_parser(name, help=help_)

@@ -349,9 +349,7 @@ def run_experiment(
     quick: bool = False,
     seeds: int | list[int] | None = None,
     overrides: dict | None = None,
-    backend: str | Backend = "serial",
-    workers: int | None = None,
-    address: str | None = None,
+    backend: Backend | str = "serial",
 ) -> dict:
     """Run ``exp`` and write ``out/<id>.json`` (and ``out/<id>.png`` when it has a plot), atomically.
 
@@ -361,9 +359,9 @@ def run_experiment(
         quick: run ``exp.quick`` instead of ``exp.config``.
         seeds: number of seeds (seeds ``0..n-1``) or an explicit list; default ``config.seeds``.
         overrides: further settings (``--set key=value``), each checked against the settings' fields.
-        backend: where per-seed experiments run: a :class:`hlmdp.parallel.Backend`, or its kind with
-            ``workers`` and ``address`` beside it. Each seed's result is kept in ``out/.cells/<id>/`` so
-            an interrupted run resumes.
+        backend: where per-seed experiments run: a :class:`hlmdp.parallel.Backend`, or its kind
+            (``"process"``). Each seed's result is kept in ``out/.cells/<id>/`` so an interrupted run
+            resumes.
 
     Returns:
         The record written to JSON: ``id``, ``title``, ``thesis``, ``quick``, ``seeds``, ``config``,
@@ -372,7 +370,7 @@ def run_experiment(
     Raises:
         SettingsError: an override names no setting or has the wrong type or value.
     """
-    backend = Backend.of(backend, workers, address)
+    backend = Backend.of(backend)
     config = exp.settings(quick=quick, overrides=overrides)
     if seeds is None:
         seeds = int(config.seeds if isinstance(config, Config) else config.get("seeds", 1))

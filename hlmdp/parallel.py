@@ -8,6 +8,10 @@ Backends:
   ``address`` connects to an existing cluster, otherwise a local one is started (Ray: a cluster already
   initialised in the process, e.g. by :func:`init_ray`, is reused).
 
+Every function that places work takes one ``backend: Backend | str`` (a kind string is shorthand for
+``Backend(kind)``); the CLI declares its flags with :func:`add_backend_arguments` and reads them back with
+:meth:`Backend.from_args`.
+
 Work functions must be pure and importable (module-level): they receive plain data (configs, seeds,
 XML strings), never live ``MjModel`` objects, and their results depend only on their arguments, so a
 map gives the same numbers, bit for bit, on every backend. Workers pin BLAS/OpenMP (threadpoolctl) and
@@ -57,7 +61,7 @@ def _pin_threads() -> None:
 
 @dataclass(frozen=True)
 class Backend:
-    """Where a map runs: one value instead of a ``(backend, workers, address)`` triple in every signature.
+    """Where work runs: the kind of backend with its worker count and cluster address, as one value.
 
     Attributes:
         kind: one of :data:`BACKENDS`.
@@ -80,13 +84,13 @@ class Backend:
             raise TypeError(f"address must be a str or None, got {type(self.address).__name__}")
 
     @classmethod
-    def of(cls, backend: str | Backend = "serial", workers: int | None = None, address: str | None = None):
-        """A :class:`Backend` from either a :class:`Backend` or the ``(kind, workers, address)`` triple."""
+    def of(cls, backend: Backend | str) -> Backend:
+        """``backend`` itself, or ``Backend(backend)`` for a kind string (``"process"``)."""
         if isinstance(backend, Backend):
-            if workers is not None or address is not None:
-                raise ValueError("give workers and address inside the Backend, not beside it")
             return backend
-        return cls(backend, workers, address)
+        if not isinstance(backend, str):
+            raise TypeError(f"backend must be a Backend or one of {', '.join(BACKENDS)}, got {backend!r}")
+        return cls(backend)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> Backend:
@@ -97,14 +101,15 @@ class Backend:
 
 
 def add_backend_arguments(p: argparse.ArgumentParser, *, what: str) -> None:
-    """The ``--backend``, ``--workers`` and ``--address`` flags of a command; ``what`` is the work they place."""
+    """The ``--backend``, ``--workers`` and ``--address`` flags of a command (read back by
+    :meth:`Backend.from_args`); ``what`` names the work they place, e.g. ``"sampling"``."""
     p.add_argument(
         "--backend",
         default="serial",
         choices=BACKENDS,
-        help=f"where {what} runs (the graph is the same on every backend)",
+        help=f"where {what} runs (the results are the same on every backend)",
     )
-    p.add_argument("--workers", type=int, default=None, help="worker count for process/ray/dask sampling")
+    p.add_argument("--workers", type=int, default=None, help=f"worker count of {what} on process/ray/dask")
     p.add_argument("--address", default=None, help="ray/dask cluster address (default: start a local one)")
 
 
@@ -112,9 +117,7 @@ def map(
     fn: Callable[[Any], Any],
     items: Iterable[Any],
     *,
-    backend: str | Backend = "serial",
-    workers: int | None = None,
-    address: str | None = None,
+    backend: Backend | str = "serial",
     desc: str | None = None,
     on_result: Callable[[int, Any], None] | None = None,
 ) -> list[Any]:
@@ -123,14 +126,11 @@ def map(
     Args:
         fn: a pure, module-level function of one argument.
         items: its arguments (plain data).
-        backend: a :class:`Backend`, or one of :data:`BACKENDS` with ``workers`` and ``address`` beside it.
-        workers: worker count (default: all cores for ``process``; the cluster's for ray/dask).
-        address: ray/dask cluster address (``"ray://host:10001"``, ``"tcp://host:8786"``); None starts a local one.
+        backend: a :class:`Backend`, or one of :data:`BACKENDS` (its default worker count and a local cluster).
         desc: progress-bar label.
         on_result: called as ``on_result(index, result)`` in the parent as each result arrives.
     """
-    backend = Backend.of(backend, workers, address)
-    kind, workers, address = backend.kind, backend.workers, backend.address
+    backend = Backend.of(backend)
     items = list(items)
     out: list[Any] = [None] * len(items)
     quiet = quiet_default()  # handed on to the workers, whose progress bars it also silences
@@ -143,18 +143,19 @@ def map(
         bar.update(1)
 
     try:
-        if kind == "serial" or not items:
+        if backend.kind == "serial" or not items:
             for i, x in enumerate(items):
                 done(i, fn(x))
-        elif kind == "process":
-            with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_pin_threads) as ex:
+        elif backend.kind == "process":
+            workers = backend.workers or os.cpu_count()
+            with ProcessPoolExecutor(max_workers=workers, initializer=_pin_threads) as ex:
                 futs = {ex.submit(_call, fn, quiet, x): i for i, x in enumerate(items)}
                 for f in as_completed(futs):
                     done(futs[f], f.result())
-        elif kind == "ray":
-            _map_ray(fn, items, workers, address, quiet, done)
+        elif backend.kind == "ray":
+            _map_ray(fn, items, backend, quiet, done)
         else:
-            _map_dask(fn, items, workers, address, quiet, done)
+            _map_dask(fn, items, backend, quiet, done)
     finally:
         bar.close()
     return out
@@ -166,9 +167,10 @@ def _call(fn: Callable[[Any], Any], quiet: bool, x: Any) -> Any:
         return fn(x)
 
 
-def init_ray(workers: int | None = None, address: str | None = None) -> bool:
-    """Connect to a Ray cluster (``address``) or start a local one of ``workers`` CPUs, unless Ray is
-    already initialised in this process; True if this call started it (the caller shuts it down).
+def init_ray(backend: Backend | str = "ray") -> bool:
+    """Connect to the Ray cluster at ``backend.address``, or start a local one of ``backend.workers`` CPUs
+    (default all cores), unless Ray is already initialised in this process; True if this call started it
+    (the caller shuts it down).
 
     Workers get one BLAS/MuJoCo thread each, and a local cluster's workers see the driver's import path.
     A map on ``"ray"`` reuses a running cluster, so tests and sessions pay its start-up once.
@@ -177,20 +179,23 @@ def init_ray(workers: int | None = None, address: str | None = None) -> bool:
         import ray  # optional extra: hlmdp[ray]
     except ImportError as err:
         raise ImportError("the ray backend needs ray: pip install 'hlmdp[ray]'") from err
+    backend = Backend.of(backend)
+    if backend.kind != "ray":
+        raise ValueError(f"init_ray needs a ray backend, got {backend.kind!r}")
     if ray.is_initialized():
         return False
     env = dict.fromkeys(_THREAD_VARS, "1")
-    if address:
-        kw = {"address": address}
+    if backend.address:
+        kw = {"address": backend.address}
     else:  # a local cluster on loopback; its workers see the driver's import path
-        kw = {"num_cpus": workers or os.cpu_count(), "_node_ip_address": "127.0.0.1"}
+        kw = {"num_cpus": backend.workers or os.cpu_count(), "_node_ip_address": "127.0.0.1"}
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
     ray.init(include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": env}, **kw)
     return True
 
 
-def _map_ray(fn, items, workers, address, quiet, done) -> None:
-    started = init_ray(workers, address)
+def _map_ray(fn, items, backend: Backend, quiet: bool, done) -> None:
+    started = init_ray(backend)
     import ray  # optional extra: importable, init_ray checked it
 
     try:
@@ -205,18 +210,21 @@ def _map_ray(fn, items, workers, address, quiet, done) -> None:
             ray.shutdown()
 
 
-def _map_dask(fn, items, workers, address, quiet, done) -> None:
+def _map_dask(fn, items, backend: Backend, quiet: bool, done) -> None:
     try:
         from dask.distributed import Client, LocalCluster  # optional extra: hlmdp[dask]
         from dask.distributed import as_completed as dask_completed
     except ImportError as err:
         raise ImportError("the dask backend needs dask.distributed: pip install 'hlmdp[dask]'") from err
     cluster = None
-    if address:
-        client = Client(address)
+    if backend.address:
+        client = Client(backend.address)
     else:
         cluster = LocalCluster(
-            n_workers=workers or os.cpu_count(), threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=backend.workers or os.cpu_count(),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
         )
         client = Client(cluster)
     try:
@@ -277,17 +285,16 @@ def sweep(
     cells: Mapping[str, dict],
     out: str | os.PathLike,
     *,
-    backend: str | Backend = "serial",
-    workers: int | None = None,
-    address: str | None = None,
+    backend: Backend | str = "serial",
 ) -> dict[str, Any]:
     """Run ``fn(config)`` for every named cell, writing ``out/<name>.json`` as each finishes.
 
     Cells whose JSON already exists with the same config (a finished cell: files are written atomically)
     are skipped and loaded, so re-running an interrupted sweep resumes it; a cell whose config changed is
-    run again. Returns ``{name: result}`` for all cells, as JSON types (lists, floats, ``"inf"``).
+    run again. ``backend`` is where the cells run (:func:`map`). Returns ``{name: result}`` for all
+    cells, as JSON types (lists, floats, ``"inf"``).
     """
-    backend = Backend.of(backend, workers, address)
+    backend = Backend.of(backend)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for name in cells:

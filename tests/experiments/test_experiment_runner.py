@@ -5,6 +5,7 @@ import pytest
 
 from hlmdp.cli import main
 from hlmdp.experiment import Experiment, find_experiments, run_experiment
+from hlmdp.parallel import Backend
 
 TOY = textwrap.dedent(
     """
@@ -61,7 +62,7 @@ def test_run_writes_json_and_png(toy_dir, tmp_path):
 def test_per_seed_backends_identical_and_resumable(toy_dir, tmp_path):
     exp = find_experiments(toy_dir)["toy_seeded"]
     a = run_experiment(exp, tmp_path / "a")
-    b = run_experiment(exp, tmp_path / "b", backend="process", workers=2)
+    b = run_experiment(exp, tmp_path / "b", backend=Backend("process", workers=2))
     assert (
         json.loads((tmp_path / "a" / "toy_seeded.json").read_text())["results"]
         == json.loads((tmp_path / "b" / "toy_seeded.json").read_text())["results"]

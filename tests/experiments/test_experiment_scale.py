@@ -10,6 +10,7 @@ import time
 import pytest
 
 from hlmdp.experiment import find_experiments, run_experiment
+from hlmdp.parallel import Backend
 
 SET = {"runs": 2000, "epochs": 20}  # fig3_4 --quick with ~1 s per seed, so a kill lands half-way
 SEEDS = 6
@@ -60,7 +61,7 @@ def test_killed_process_run_resumes_and_matches_a_serial_run(experiments, tmp_pa
 def test_fig3_3_process_pool_equals_serial(experiments, tmp_path):
     e = experiments["fig3_3"]
     a = run_experiment(e, tmp_path / "a", quick=True, seeds=2)
-    b = run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend="process", workers=2)
+    b = run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=Backend("process", workers=2))
     ja = json.loads((tmp_path / "a" / "fig3_3.json").read_text())
     jb = json.loads((tmp_path / "b" / "fig3_3.json").read_text())
     assert ja["results"] == jb["results"]
@@ -97,7 +98,7 @@ def test_per_seed_experiment_on_a_local_cluster_equals_serial(experiments, tmp_p
     )
     e = experiments["fig3_4"]
     run_experiment(e, tmp_path / "a", quick=True, seeds=2)
-    run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=backend, workers=2)
+    run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=Backend(backend, workers=2))
     ja = json.loads((tmp_path / "a" / "fig3_4.json").read_text())
     jb = json.loads((tmp_path / "b" / "fig3_4.json").read_text())
     assert ja["results"] == jb["results"]

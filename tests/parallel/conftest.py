@@ -13,7 +13,7 @@ from hlmdp import parallel
 def ray_cluster():
     """``Backend("ray")`` on a running local 2-CPU Ray cluster (maps reuse it and leave it running)."""
     ray = pytest.importorskip("ray", reason="ray extra not installed")
-    started = parallel.init_ray(workers=2)
+    started = parallel.init_ray(parallel.Backend("ray", workers=2))
     yield parallel.Backend("ray")
     if started:
         ray.shutdown()

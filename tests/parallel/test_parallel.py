@@ -1,3 +1,5 @@
+import argparse
+import inspect
 import json
 import os
 import signal
@@ -11,6 +13,7 @@ import pytest
 
 from hlmdp import parallel
 from hlmdp.domains import four_rooms
+from hlmdp.parallel import Backend
 from hlmdp.utils import quiet_default, quiet_progress
 
 
@@ -25,7 +28,7 @@ def work(config):
 def test_serial_and_process_identical():
     cells = [{"seed": s} for s in range(6)]
     a = parallel.map(work, cells, backend="serial")
-    b = parallel.map(work, cells, backend="process", workers=2)
+    b = parallel.map(work, cells, backend=Backend("process", workers=2))
     assert a == b  # bit for bit: floats compare exactly
     assert a[0] != a[1]
 
@@ -48,16 +51,14 @@ def test_workers_get_the_parents_progress_setting(cluster, quiet):
     # one of the two settings differs from the workers' own environment default.
     with quiet_progress(quiet):
         assert parallel.map(_worker_quiet, [0, 1], backend=cluster) == [quiet, quiet]
-        assert (
-            parallel.map(_worker_quiet, [0, 1], backend=parallel.Backend("process", workers=2)) == [quiet] * 2
-        )
+        assert parallel.map(_worker_quiet, [0, 1], backend=Backend("process", workers=2)) == [quiet] * 2
 
 
 def test_bad_backend_and_workers():
     with pytest.raises(ValueError, match="unknown backend 'spark'"):
         parallel.map(work, [], backend="spark")
     with pytest.raises(ValueError, match="workers must be a positive int"):
-        parallel.map(work, [], backend="process", workers=0)
+        parallel.map(work, [], backend=Backend("process", workers=0))
     with pytest.raises(ValueError, match="plain file name"):
         parallel.sweep(work, {"a/b": {}}, "unused")
 
@@ -132,7 +133,7 @@ def _blas_threads(_):
 
 
 def test_process_workers_pin_blas_to_one_thread():
-    assert parallel.map(_blas_threads, [0, 1], backend="process", workers=2) == [[1], [1]]
+    assert parallel.map(_blas_threads, [0, 1], backend=Backend("process", workers=2)) == [[1], [1]]
 
 
 def test_backend_flags_parse_into_one_backend():
@@ -144,3 +145,34 @@ def test_backend_flags_parse_into_one_backend():
     args = p.parse_args(["--backend", "dask", "--workers", "3", "--address", "tcp://h:1"])
     assert parallel.Backend.from_args(args) == parallel.Backend("dask", 3, "tcp://h:1")
     assert parallel.Backend.from_args(argparse.Namespace()) == parallel.Backend()
+
+
+def test_backend_is_one_argument_everywhere():
+    from hlmdp.experiment import run_experiment
+
+    b = Backend("process", workers=2)
+    assert Backend.of(b) is b and Backend.of("process") == Backend("process")
+    with pytest.raises(TypeError, match="backend must be a Backend or one of serial"):
+        Backend.of(2)
+    with pytest.raises(TypeError):
+        Backend.of("process", 2)  # no (kind, workers, address) triple
+    for fn in (parallel.map, parallel.sweep, parallel.init_ray, run_experiment):
+        params = inspect.signature(fn).parameters
+        assert not {"workers", "address"} & set(params), fn.__name__
+        assert "Backend | str" in str(params["backend"].annotation), fn.__name__
+
+
+def test_the_experiment_command_declares_the_shared_backend_flags():
+    from hlmdp.cli import build_parser
+
+    sub = build_parser()._subparsers._group_actions[0].choices["experiment"]
+    flags = {a.dest: a for a in sub._actions}
+    ref = argparse.ArgumentParser()
+    parallel.add_backend_arguments(ref, what="each seed")
+    for dest in ("backend", "workers", "address"):
+        mine = {a.dest: a for a in ref._actions}[dest]
+        assert (flags[dest].choices, flags[dest].type, flags[dest].help) == (
+            mine.choices,
+            mine.type,
+            mine.help,
+        )

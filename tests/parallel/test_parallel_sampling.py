@@ -7,8 +7,11 @@ import pytest
 from mujoco_models import TINY, tiny_settings
 
 from hlmdp import parallel
-from hlmdp.mujoco.discretise import RNG_SCHEME, SampleChunk, Simulator, build_graph, cache_key, sample_chunk
-from hlmdp.mujoco.sampling import layout
+from hlmdp.mujoco.cache import cache_key
+from hlmdp.mujoco.discretise import build_graph
+from hlmdp.mujoco.sampling import RNG_SCHEME, SampleChunk, layout, sample_chunk
+from hlmdp.mujoco.simulator import Simulator
+from hlmdp.parallel import Backend
 
 disc = importlib.import_module("hlmdp.mujoco.discretise")  # the package re-exports a function of this name
 
@@ -34,11 +37,11 @@ def serial():
 
 def test_serial_and_process_graphs_identical(serial):
     assert serial.report["chunks"] == 6  # 22 free cells in chunks of 4
-    two = build(backend="process", workers=2)
+    two = build(backend=Backend("process", workers=2))
     assert_same_graph(serial, two)
     assert two.report["backend"] == "process" and two.report["nthread"] == 1
     # the worker count does not enter either
-    assert_same_graph(serial, build(backend="process", workers=1))
+    assert_same_graph(serial, build(backend=Backend("process", workers=1)))
     # nor the serial rollout threads
     assert_same_graph(serial, build(backend="serial", nthread=2))
 
@@ -61,7 +64,9 @@ def negate(x):
 def test_a_started_ray_cluster_is_reused(ray_cluster):
     import ray  # optional extra (the fixture skips without it)
 
-    assert ray.is_initialized() and not parallel.init_ray(workers=2)  # already running: not started again
+    assert ray.is_initialized() and not parallel.init_ray(
+        parallel.Backend("ray", workers=2)
+    )  # already running: not started again
     assert parallel.map(negate, [1, 2], backend=ray_cluster) == [-1, -2]
     assert ray.is_initialized()  # a map on a running cluster leaves it running
 
@@ -115,7 +120,7 @@ def test_bad_chunks_and_backends():
     with pytest.raises(ValueError, match="unknown backend 'mpi'"):
         build_graph(TINY, s, cache=False, backend="mpi")
     with pytest.raises(ValueError, match="workers must be a positive int"):
-        build_graph(TINY, s, cache=False, backend="process", workers=0)
+        build_graph(TINY, s, cache=False, backend=Backend("process", workers=0))
 
 
 def _threads(_):
@@ -130,7 +135,7 @@ def test_simulator_threads_follow_hlmdp_threads(monkeypatch):
     assert _threads(None) == 3
     monkeypatch.delenv("HLMDP_THREADS")
     # parallel workers pin MuJoCo to one thread
-    assert parallel.map(_threads, [0, 1], backend="process", workers=2) == [1, 1]
+    assert parallel.map(_threads, [0, 1], backend=Backend("process", workers=2)) == [1, 1]
 
 
 def test_demo_cli_samples_on_a_process_pool(tmp_path, monkeypatch):
@@ -183,6 +188,6 @@ def _build_cached(cache_root):
 
 def test_concurrent_builds_of_one_graph_sample_it_once(tmp_path):
     """Two processes asking for the same uncached graph: one samples it, the other waits and loads it."""
-    got = parallel.map(_build_cached, [str(tmp_path)] * 2, backend="process", workers=2)
+    got = parallel.map(_build_cached, [str(tmp_path)] * 2, backend=Backend("process", workers=2))
     assert sorted(f for f, _ in got) == [False, True] and got[0][1] == got[1][1]
     assert len(list((tmp_path / "mujoco").glob("tiny-*.npz"))) == 1
