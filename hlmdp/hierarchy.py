@@ -44,7 +44,6 @@ __all__ = [
     "higher_layer",
     "implied_boundary",
     "spectrum_rank",
-    "task_basis",
 ]
 
 

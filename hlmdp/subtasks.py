@@ -9,7 +9,6 @@ Contents:
 * :class:`SubtaskNMF` -- scikit-learn style estimator (``fit``; learned ``D_``, ``W_``, ``reconstruction_err_``).
 * :func:`warm_nmf_path` -- the fits at ``k = k_min..k_max``, each warm-started from the one before (monotone).
 * :func:`reweighted_basis` -- ``Z diag(w)`` for a task distribution.
-* :func:`implied_boundary_reward` -- ``z_B = N^{-1} (I - M) z_I`` (re-exported from :mod:`hlmdp.tasks`).
 * rank selection: :func:`kl_divergence`, :func:`error_steps`, :func:`knee`, :func:`spectrum_groups`,
   :func:`gavish_donoho_threshold`, :func:`gavish_donoho_rank`.
 * subtask comparison (Sec. 5.3): :func:`state_weights` (Eqn 5.1), :func:`instability` (Eqn 5.2),
@@ -31,7 +30,7 @@ from sklearn.exceptions import ConvergenceWarning as SklearnConvergenceWarning
 
 from hlmdp.lmdp import LMDP
 from hlmdp.solvers import ConvergenceWarning
-from hlmdp.tasks import TaskBasis, implied_boundary_reward
+from hlmdp.tasks import TaskBasis
 
 __all__ = [
     "SubtaskNMF",
@@ -39,7 +38,6 @@ __all__ = [
     "error_steps",
     "gavish_donoho_rank",
     "gavish_donoho_threshold",
-    "implied_boundary_reward",
     "instability",
     "kl_divergence",
     "knee",

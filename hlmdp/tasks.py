@@ -704,23 +704,3 @@ def and_chain(
                 alive[r] = False
         paths[idx[alive[idx]], t] = s[idx[alive[idx]]]
     return ChainResult(order=order, times=times, steps=steps, completed=n_done == G, paths=paths)
-
-
-# ------------------------------------------------------------------------ moved to hlmdp.agents
-_MOVED_TO_AGENTS = ("INITS", "MLMDPResult", "offline_mlmdp")
-
-
-def __getattr__(name: str) -> Any:
-    # The one upward import of this module, on purpose: offline_mlmdp (with MLMDPResult, INITS) runs z-learning,
-    # so they moved to hlmdp.agents.offline; the old import path still works, with a DeprecationWarning.
-    # Imported lazily so that tasks stays pure linear algebra below the agents.
-    if name in _MOVED_TO_AGENTS:
-        warnings.warn(
-            f"hlmdp.tasks.{name} moved to hlmdp.agents; import it from there (from hlmdp.agents.offline import {name})",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from hlmdp.agents import offline
-
-        return getattr(offline, name)
-    raise AttributeError(f"module 'hlmdp.tasks' has no attribute {name!r}")

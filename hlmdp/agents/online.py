@@ -67,25 +67,14 @@ from typing import Any
 import numpy as np
 from scipy.optimize import nnls
 
-from hlmdp.agents.base import Curves, learning_rate, run_sequence
+from hlmdp.agents.base import Curves, learning_rate
 from hlmdp.agents.zlearning import ZLearning, update_target
 from hlmdp.hierarchy import Hierarchy, Library, higher_layer
 from hlmdp.lmdp import LMDP
 from hlmdp.solvers import controlled
 from hlmdp.tasks import task_basis
 
-# Curves, ZLearning, learning_rate and run_sequence are re-exported for callers that import them from here.
-__all__ = [
-    "Curves",
-    "DeepMLMDP",
-    "OnlineMLMDP",
-    "ZLearning",
-    "expected_episode_steps",
-    "geometric_blend",
-    "learning_rate",
-    "library_estimate",
-    "run_sequence",
-]
+__all__ = ["DeepMLMDP", "OnlineMLMDP", "expected_episode_steps", "geometric_blend", "library_estimate"]
 
 WEIGHTINGS = ("narrative", "literal", "geometric")
 FITS = ("plain", "weighted", "nnls")

@@ -44,12 +44,11 @@ from typing import Any
 
 import numpy as np
 
-from hlmdp.agents.base import BatchedLearner, Curves, check_schedule, draw, learning_rate, padded_rows
+from hlmdp.agents.base import BatchedLearner, Curves, learning_rate, padded_rows
 from hlmdp.lmdp import LMDP
 from hlmdp.utils import progress
 
-# Curves, check_schedule, draw, learning_rate and padded_rows live in hlmdp.agents.base; re-exported here.
-__all__ = ["Curves", "ZLearning", "check_schedule", "draw", "learning_rate", "padded_rows", "update_target"]
+__all__ = ["ZLearning", "update_target"]
 
 SAMPLING = ("controlled", "passive")
 NONGOAL = ("terminate", "continue")

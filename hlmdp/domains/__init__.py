@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from hlmdp.domains._build import grid_lmdp, grid_passive, parse_layout, with_shadow_boundaries
+from hlmdp.domains._build import grid_lmdp, grid_passive, parse_layout
 from hlmdp.domains.chains import THESIS_DRIFT, corridor, ring
 from hlmdp.domains.city import city, city_mdp
 from hlmdp.domains.grids import FOUR_ROOMS_CORNERS, FOUR_ROOMS_DOORWAYS, four_rooms, four_rooms_layout, grid
@@ -74,5 +74,4 @@ __all__ = [
     "taxi",
     "taxi_mdp",
     "taxi_state",
-    "with_shadow_boundaries",
 ]

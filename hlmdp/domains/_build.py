@@ -1,7 +1,7 @@
 """Shared construction of the grid domains: ASCII layouts and the passive random walk over free cells (appendix A.1).
 
 The shadow boundaries (:func:`hlmdp.lmdp.with_shadow_boundaries`) and the move table
-(:data:`hlmdp.mdp.GRID_MOVES`) live in the core; they are re-exported here for the domain builders.
+(:data:`hlmdp.mdp.GRID_MOVES`) live in the core.
 """
 
 from __future__ import annotations
@@ -109,13 +109,4 @@ def grid_lmdp(
     return with_shadow_boundaries(P_II, alpha=alpha, cost=cost, coords=coords, name=name, meta=meta)
 
 
-__all__ = [
-    "ALPHA",
-    "COST",
-    "GRID_MOVES",
-    "check_int",
-    "grid_lmdp",
-    "grid_passive",
-    "parse_layout",
-    "with_shadow_boundaries",
-]
+__all__ = ["check_int", "grid_lmdp", "grid_passive", "parse_layout"]

@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from hlmdp.domains._build import ALPHA, COST, check_int, with_shadow_boundaries
-from hlmdp.lmdp import LMDP
+from hlmdp.domains._build import check_int
+from hlmdp.lmdp import ALPHA, COST, LMDP, with_shadow_boundaries
 
 # Left-biased corridor of Fig 3.1: LEFT 6/9, STAY 2/9, RIGHT 1/9.
 THESIS_DRIFT = (6 / 9, 2 / 9, 1 / 9)

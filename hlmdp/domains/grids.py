@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hlmdp.domains._build import ALPHA, COST, grid_lmdp, parse_layout
-from hlmdp.lmdp import LMDP
+from hlmdp.domains._build import grid_lmdp, parse_layout
+from hlmdp.lmdp import ALPHA, COST, LMDP
 
 # Four rooms (appendix A.1.1): 11x11, walls on row 5 and column 5, four doorways.
 FOUR_ROOMS_DOORWAYS = ((5, 2), (5, 8), (2, 5), (8, 5))

@@ -12,12 +12,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hlmdp.domains._build import COST
 from hlmdp.domains._moves import successor_mdp
 from hlmdp.domains.city import city_mdp
 from hlmdp.domains.grids import four_rooms_layout
 from hlmdp.domains.rooms import hairpin_layout, nested_rooms_layout
 from hlmdp.domains.taxi import taxi_mdp
+from hlmdp.lmdp import COST
 from hlmdp.mdp import grid_mdp
 
 __all__ = ["MDPS", "four_rooms_mdp", "hairpin_mdp", "make_mdp", "nested_rooms_mdp", "ring_mdp"]

@@ -25,8 +25,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse.csgraph import shortest_path
 
-from hlmdp.domains._build import ALPHA, COST, check_int, grid_lmdp
-from hlmdp.lmdp import LMDP
+from hlmdp.domains._build import check_int, grid_lmdp
+from hlmdp.lmdp import ALPHA, COST, LMDP
 
 __all__ = ["hairpin", "hairpin_layout", "nested_rooms", "nested_rooms_layout"]
 

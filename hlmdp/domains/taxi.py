@@ -29,9 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hlmdp.domains._build import ALPHA, COST, with_shadow_boundaries
 from hlmdp.domains._moves import successor_mdp, successor_passive, thin_wall_targets
-from hlmdp.lmdp import LMDP
+from hlmdp.lmdp import ALPHA, COST, LMDP, with_shadow_boundaries
 from hlmdp.mdp import GRID_ACTIONS as MOVE_NAMES
 
 __all__ = ["TAXI_ACTIONS", "TAXI_STATIONS", "taxi", "taxi_mdp", "taxi_state"]

@@ -25,9 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from hlmdp import subtasks as st
-from hlmdp.domains import four_rooms, four_rooms_layout, grid_passive, with_shadow_boundaries
+from hlmdp.domains import four_rooms, four_rooms_layout, grid_passive
 from hlmdp.experiment import Config, Experiment
 from hlmdp.experiments.common import fit_nmf, pyplot, show
+from hlmdp.lmdp import with_shadow_boundaries
 from hlmdp.tasks import TaskBasis
 
 RIGHT_DRIFT = (1 / 5, 1 / 5, 1 / 15, 6 / 15, 2 / 15)  # up, down, left, right, stay

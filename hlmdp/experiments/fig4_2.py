@@ -15,8 +15,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hlmdp.agents import ZLearning
-from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate, run_sequence
+from hlmdp.agents import ZLearning, run_sequence
+from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate
 from hlmdp.domains import four_rooms
 from hlmdp.experiment import Config, Experiment, SettingsError, settings_dict
 from hlmdp.experiments.common import corner_goals, plot_curve, pyplot, step_summary, task_boundaries

@@ -14,8 +14,8 @@ from typing import Literal
 
 import numpy as np
 
-from hlmdp.agents import ZLearning
-from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, run_sequence
+from hlmdp.agents import ZLearning, run_sequence
+from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps
 from hlmdp.domains import ring
 from hlmdp.experiment import Config, Experiment
 from hlmdp.experiments.common import plot_curve, pyplot, step_summary, task_boundaries

@@ -13,7 +13,8 @@ from hlmdp.agents import (
     offline_mlmdp,
     run_sequence,
 )
-from hlmdp.agents.zlearning import padded_rows, update_target
+from hlmdp.agents.base import padded_rows
+from hlmdp.agents.zlearning import update_target
 from hlmdp.domains import corridor, four_rooms, four_rooms_layout
 from hlmdp.mdp import grid_mdp
 from hlmdp.solvers import hitting_times

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from hlmdp.agents.online import OnlineMLMDP, ZLearning, learning_rate, library_estimate
+from hlmdp.agents.base import learning_rate
+from hlmdp.agents.online import OnlineMLMDP, library_estimate
+from hlmdp.agents.zlearning import ZLearning
 from hlmdp.domains import corridor, four_rooms, ring
 from hlmdp.hierarchy import Hierarchy, Library
 

@@ -73,7 +73,8 @@ def test_registry():
 def test_builders_refuse_non_stochastic_inputs_and_tiny_rings():
     import scipy.sparse as sp
 
-    from hlmdp.domains import grid_passive, with_shadow_boundaries
+    from hlmdp.domains import grid_passive
+    from hlmdp.lmdp import with_shadow_boundaries
 
     with pytest.raises(ValueError, match="row 0 of P_II sums to 2"):
         with_shadow_boundaries(sp.csr_matrix(np.array([[1.0, 1.0], [0.5, 0.5]])))

@@ -163,18 +163,14 @@ def test_task_basis_is_the_singleton_basis(rooms):
     np.testing.assert_allclose(Z @ q, rooms.solve(q)[: rooms.n_interior], rtol=1e-10, atol=1e-14)
 
 
-def test_offline_mlmdp_old_import_path_warns_and_works():
+def test_offline_mlmdp_lives_with_the_agents_only():
+    # tasks is linear algebra below the agents: no lazy re-export of the agent that learns on it
     import hlmdp.agents
     import hlmdp.tasks
 
-    with pytest.warns(DeprecationWarning, match="moved to hlmdp.agents"):
-        old = hlmdp.tasks.offline_mlmdp
-    with pytest.warns(DeprecationWarning, match="moved to hlmdp.agents"):
-        from hlmdp.tasks import MLMDPResult
-    assert old is hlmdp.agents.offline_mlmdp
-    assert MLMDPResult is hlmdp.agents.MLMDPResult
-    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
-        _ = hlmdp.tasks.nothing
+    assert hlmdp.agents.offline_mlmdp.__module__ == "hlmdp.agents.offline"
+    for name in ("offline_mlmdp", "MLMDPResult", "INITS"):
+        assert not hasattr(hlmdp.tasks, name)
 
 
 def test_log_space_composition_gives_the_policy_where_z_underflows():
