@@ -37,10 +37,10 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterable
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 from scipy.special import logsumexp
 
 from hlmdp.lmdp import ALPHA, LMDP
@@ -97,7 +97,7 @@ def _scatter(S: sp.csr_matrix, values: np.ndarray, mask: np.ndarray) -> sp.csr_m
 
 
 # ------------------------------------------------------------------------------------ embedding
-def _check_mdp(mdp: Any) -> ActionMDP:
+def _check_mdp(mdp: object) -> ActionMDP:
     if not isinstance(mdp, ActionMDP):
         raise TypeError(f"mdp must be an hlmdp.mdp.ActionMDP, got {type(mdp).__name__}")
     return mdp
@@ -180,7 +180,7 @@ def max_temperature(mdp: ActionMDP, *, lo: float = 1e-8, hi: float = 1e8) -> flo
 
 def embed(
     mdp: ActionMDP,
-    goals: Any = None,
+    goals: ArrayLike | None = None,
     *,
     temperature: float = 1.0,
     alpha: float = ALPHA,
@@ -213,24 +213,29 @@ def embed(
             f"staying forever. Use temperature <= {max_temperature(mdp):.6g} (or larger action costs)"
         )
     c = np.maximum(c, 0.0)
-    n = mdp.n_states
     q = np.exp(-c / lam)
     meta = {"temperature": lam, "cost": c, "residual": residual, "mdp": mdp.name}
     if goals is None:
-        if alpha <= 0:
-            raise ValueError(f"alpha must be > 0 (shadow exits need positive probability), got {alpha}")
-        top = sp.hstack([P, alpha * sp.identity(n)])
-        top = sp.diags(1.0 / np.asarray(top.sum(axis=1)).ravel()) @ top
-        full = sp.vstack([top, sp.hstack([sp.csr_matrix((n, n)), sp.identity(n)])]).tocsr()
-        meta["states"] = np.concatenate([np.arange(n), -np.ones(n, dtype=np.int64)])
-        return LMDP(
-            full,
-            np.concatenate([q, np.zeros(n)]),
-            n,
-            coords=mdp.coords,
-            name=f"embedded_{mdp.name}",
-            meta=meta,
-        )
+        return _with_shadows(mdp, P, q, alpha, meta)
+    return _with_goals(mdp, P, q, goals, meta)
+
+
+def _with_shadows(mdp: ActionMDP, P: sp.csr_matrix, q: np.ndarray, alpha: float, meta: dict) -> LMDP:
+    """:func:`embed`'s layout without goals: every MDP state interior, each with its shadow exit (A.1)."""
+    n = mdp.n_states
+    if alpha <= 0:
+        raise ValueError(f"alpha must be > 0 (shadow exits need positive probability), got {alpha}")
+    top = sp.hstack([P, alpha * sp.identity(n)])
+    top = sp.diags(1.0 / np.asarray(top.sum(axis=1)).ravel()) @ top
+    full = sp.vstack([top, sp.hstack([sp.csr_matrix((n, n)), sp.identity(n)])]).tocsr()
+    meta["states"] = np.concatenate([np.arange(n), -np.ones(n, dtype=np.int64)])
+    q_all = np.concatenate([q, np.zeros(n)])
+    return LMDP(full, q_all, n, coords=mdp.coords, name=f"embedded_{mdp.name}", meta=meta)
+
+
+def _with_goals(mdp: ActionMDP, P: sp.csr_matrix, q: np.ndarray, goals: ArrayLike, meta: dict) -> LMDP:
+    """:func:`embed`'s layout with ``goals``: those MDP states absorbing boundaries with ``q_B = 1``."""
+    n = mdp.n_states
     g = np.unique(np.atleast_1d(np.asarray(goals)))
     if g.size == 0 or not np.issubdtype(g.dtype, np.integer):
         raise ValueError(f"goals must be a non-empty list of MDP state indices, got {goals!r}")
@@ -247,18 +252,12 @@ def embed(
     meta["states"] = order
     meta["goals"] = g
     coords = None if mdp.coords is None else np.asarray(mdp.coords)[interior]
-    return LMDP(
-        full,
-        np.concatenate([q[interior], np.ones(len(g))]),
-        k,
-        coords=coords,
-        name=f"embedded_{mdp.name}",
-        meta=meta,
-    )
+    q_all = np.concatenate([q[interior], np.ones(len(g))])
+    return LMDP(full, q_all, k, coords=coords, name=f"embedded_{mdp.name}", meta=meta)
 
 
 # --------------------------------------------------------------------------------- back to actions
-def _to_mdp_space(mdp: ActionMDP, U: Any, states: Any) -> sp.csr_matrix:
+def _to_mdp_space(mdp: ActionMDP, U: sp.spmatrix | ArrayLike, states: ArrayLike | None) -> sp.csr_matrix:
     n = mdp.n_states
     U = sp.coo_matrix(U) if sp.issparse(U) else sp.coo_matrix(np.asarray(U, dtype=np.float64))
     rows_U, cols_U = U.shape
@@ -313,9 +312,9 @@ def _project(D: np.ndarray, u: np.ndarray, *, tol: float = 1e-12, max_iter: int 
 
 def action_policy(
     mdp: ActionMDP,
-    U: Any,
+    U: sp.spmatrix | ArrayLike,
     *,
-    states: Any = None,
+    states: ArrayLike | None = None,
     tol: float = 1e-12,
     max_iter: int = 10_000,
 ) -> np.ndarray:
@@ -343,7 +342,9 @@ def action_policy(
     return _project(D, _gather(S, Um, K), tol=tol, max_iter=max_iter)
 
 
-def action_probabilities(mdp: ActionMDP, u_row: Any, s: int, **options: Any) -> np.ndarray:
+def action_probabilities(
+    mdp: ActionMDP, u_row: sp.spmatrix | ArrayLike, s: int, **options: float
+) -> np.ndarray:
     """``(A,)`` action distribution at MDP state ``s`` whose next-state distribution best matches ``u_row``.
 
     ``u_row`` is ``(n,)`` over the MDP's states (see :func:`action_policy` for the projection used).

@@ -28,11 +28,14 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hlmdp import parallel
 from hlmdp.parallel import Backend
 from hlmdp.utils import save_figure, to_jsonable, versions, write_json
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "Config",
@@ -91,11 +94,11 @@ class Config(Settings):
             raise SettingsError(f"seeds must be at least 1, got {self.seeds}")
 
 
-def _hints(cls: type) -> dict[str, Any]:
+def _hints(cls: type) -> dict[str, object]:
     return typing.get_type_hints(cls)
 
 
-def _type_name(tp: Any) -> str:
+def _type_name(tp: object) -> str:
     origin = typing.get_origin(tp)
     if tp is Any:
         return "anything"
@@ -118,7 +121,7 @@ def _type_name(tp: Any) -> str:
     return names.get(tp, getattr(tp, "__name__", str(tp)))
 
 
-def _bad(value: Any, tp: Any, key: str) -> SettingsError:
+def _bad(value: object, tp: object, key: str) -> SettingsError:
     return SettingsError(f"{key} must be {_type_name(tp)}, got {value!r}")
 
 
@@ -126,7 +129,7 @@ _UNIONS = (types.UnionType, typing.Union)
 _SCALARS = {bool: (bool,), int: (int,), float: (int, float), str: (str,), type(None): (type(None),)}
 
 
-def _coerce(value: Any, tp: Any, key: str) -> Any:
+def _coerce(value: object, tp: object, key: str) -> object:
     """``value`` checked against (and, for JSON shapes, converted to) the declared type ``tp``."""
     origin = typing.get_origin(tp)
     if tp is Any:
@@ -153,7 +156,7 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     return float(value) if tp is float else value
 
 
-def _coerce_union(value: Any, tp: Any, key: str) -> Any:
+def _coerce_union(value: object, tp: object, key: str) -> object:
     """The first arm of the union that accepts ``value``."""
     args = typing.get_args(tp)
     errors = []
@@ -168,7 +171,7 @@ def _coerce_union(value: Any, tp: Any, key: str) -> Any:
     raise _bad(value, tp, key)
 
 
-def _coerce_tuple(value: Any, tp: Any, key: str) -> tuple:
+def _coerce_tuple(value: object, tp: object, key: str) -> tuple:
     """A JSON list (or a tuple) as ``tuple[T, ...]`` or the fixed-length ``tuple[A, B, ...]``."""
     if not isinstance(value, list | tuple):
         raise _bad(value, tp, key)
@@ -180,7 +183,7 @@ def _coerce_tuple(value: Any, tp: Any, key: str) -> tuple:
     return tuple(_coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
 
 
-def _coerce_nested(value: Any, tp: type, key: str) -> Any:
+def _coerce_nested(value: object, tp: type, key: str) -> object:
     """A nested settings dataclass, or a JSON object of its fields."""
     if isinstance(value, tp):
         return value
@@ -198,7 +201,7 @@ def _coerce_nested(value: Any, tp: type, key: str) -> Any:
         raise SettingsError(f"{key}: {err}") from None
 
 
-def settings_dict(config: Any) -> dict:
+def settings_dict(config: ConfigLike) -> dict:
     """Settings as plain JSON data: ``dataclasses.asdict`` of a :class:`Settings` (tuples as lists)."""
     raw = dataclasses.asdict(config) if dataclasses.is_dataclass(config) else dict(config)
     return json.loads(json.dumps(to_jsonable(raw)))
@@ -207,6 +210,7 @@ def settings_dict(config: Any) -> dict:
 # ---------------------------------------------------------------------------------------------------------
 # Experiments
 # ---------------------------------------------------------------------------------------------------------
+ConfigLike = Config | Mapping[str, object]  # an experiment's settings: a Config, or a plain dict of them
 
 
 @dataclass(frozen=True)
@@ -231,12 +235,12 @@ class Experiment:
     id: str
     title: str
     run: Callable[..., dict] | None = None
-    plot: Callable[[dict], Any] | None = None
-    config: Any = field(default_factory=dict)
-    quick: Any = field(default_factory=dict)
+    plot: Callable[[dict], Figure] | None = None
+    config: ConfigLike = field(default_factory=dict)
+    quick: ConfigLike = field(default_factory=dict)
     thesis: str = ""
     run_seed: Callable[..., dict] | None = None
-    combine: Callable[[Any, list[dict]], dict] | None = None
+    combine: Callable[[ConfigLike, list[dict]], dict] | None = None
 
     def __post_init__(self) -> None:
         if self.run is None and (self.run_seed is None or self.combine is None):
@@ -251,7 +255,7 @@ class Experiment:
         elif not isinstance(self.config, Mapping):
             raise TypeError(f"experiment {self.id!r}: config must be a Config dataclass or a dict")
 
-    def _replace(self, config: Any, overrides: Mapping) -> Any:
+    def _replace(self, config: ConfigLike, overrides: Mapping) -> ConfigLike:
         allowed = config.keys() if isinstance(config, Config) else list(config)
         unknown = sorted(set(overrides) - set(allowed))
         if unknown:
@@ -263,7 +267,7 @@ class Experiment:
         except SettingsError as err:
             raise SettingsError(f"{self.id}: {err}") from None
 
-    def settings(self, *, quick: bool = False, overrides: Mapping | None = None) -> Any:
+    def settings(self, *, quick: bool = False, overrides: Mapping | None = None) -> ConfigLike:
         """The settings of a run: ``config`` (or ``quick``) with ``overrides`` applied and checked.
 
         Raises:
@@ -372,13 +376,7 @@ def run_experiment(
     """
     backend = Backend.of(backend)
     config = exp.settings(quick=quick, overrides=overrides)
-    if seeds is None:
-        seeds = int(config.seeds if isinstance(config, Config) else config.get("seeds", 1))
-    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds < 1:
-        raise ValueError(f"seeds must be >= 1, got {seeds}")
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    if not seed_list:
-        raise ValueError("at least one seed is needed")
+    seed_list = _seed_list(config, seeds)
     if isinstance(config, Config):
         config = dataclasses.replace(config, seeds=len(seed_list))
     else:
@@ -403,17 +401,33 @@ def run_experiment(
         "started": started,
         "seconds": time.perf_counter() - t0,
     }
-    out = Path(out)
+    _write_record(exp, Path(out), record)
+    return record
+
+
+def _seed_list(config: ConfigLike, seeds: int | list[int] | None) -> list[int]:
+    """The seeds of a run: ``0..seeds-1`` for a count (default ``config.seeds``), or the given list."""
+    if seeds is None:
+        seeds = int(config.seeds if isinstance(config, Config) else config.get("seeds", 1))
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list:
+        raise ValueError("at least one seed is needed")
+    return seed_list
+
+
+def _write_record(exp: Experiment, out: Path, record: dict) -> None:
+    """``out/<id>.json`` and, when the experiment plots, ``out/<id>.png``, each written atomically."""
     write_json(out / f"{exp.id}.json", record)
     if exp.plot is not None:
         import matplotlib  # heavy, and only needed to draw: loaded when an experiment plots
 
         matplotlib.use("Agg")
         save_figure(exp.plot(record), out / f"{exp.id}.png", dpi=120, bbox_inches="tight")
-    return record
 
 
-def _run_per_seed(exp: Experiment, config: Any, seeds: list[int], out: Path, backend: Backend) -> dict:
+def _run_per_seed(exp: Experiment, config: ConfigLike, seeds: list[int], out: Path, backend: Backend) -> dict:
     # Cells are keyed by the settings too, so a changed config never reuses stale per-seed results.
     plain = {k: v for k, v in settings_dict(config).items() if k != "seeds"}
     key = hashlib.sha256(json.dumps(plain, sort_keys=True, default=str).encode()).hexdigest()[:12]
@@ -427,7 +441,7 @@ def _run_per_seed(exp: Experiment, config: Any, seeds: list[int], out: Path, bac
 class _SeedRunner:
     """Picklable ``cell -> run_seed(config, cell["seed"])`` for the sweep."""
 
-    def __init__(self, run_seed: Callable[..., dict], config: Any) -> None:
+    def __init__(self, run_seed: Callable[..., dict], config: ConfigLike) -> None:
         self.run_seed, self.config = run_seed, config
 
     def __call__(self, cell: dict) -> dict:

@@ -25,11 +25,11 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numpy.typing import ArrayLike
 
 from hlmdp.lmdp import LMDP
 from hlmdp.solvers import ConvergenceWarning
@@ -98,7 +98,7 @@ def spectrum_rank(Z: np.ndarray) -> int:
 
 
 # -------------------------------------------------------------------------------- constructions
-def _check_D(lm: LMDP, D: Any, what: str = "D") -> np.ndarray:
+def _check_D(lm: LMDP, D: ArrayLike, what: str = "D") -> np.ndarray:
     D = np.array(D, dtype=np.float64)
     if D.ndim != 2 or D.shape[0] != lm.n_interior:
         raise ValueError(
@@ -135,7 +135,7 @@ def _check_links(top: sp.csr_matrix, base: sp.csr_matrix, D: np.ndarray, alpha: 
         )
 
 
-def augment(lm: LMDP, D: Any, alpha: float = 1.0) -> LMDP:
+def augment(lm: LMDP, D: ArrayLike, alpha: float = 1.0) -> LMDP:
     """The augmented LMDP of Eqn 4.2 / 5.3: subtask states appended after the boundary states.
 
     Args:
@@ -179,7 +179,7 @@ def augment(lm: LMDP, D: Any, alpha: float = 1.0) -> LMDP:
     return LMDP(P, q, n_i, coords=lm.coords, name=f"{lm.name}+T{k}", meta=meta)
 
 
-def higher_layer(lm: LMDP, P_IT: Any, *, cost: str | float = "constant") -> LMDP:
+def higher_layer(lm: LMDP, P_IT: ArrayLike | sp.spmatrix, *, cost: str | float = "constant") -> LMDP:
     """The abstracted LMDP over the subtask states (Eqn 4.3-4.5).
 
     Args:
@@ -304,7 +304,9 @@ class Library:
         return self.D.shape[1]
 
     @classmethod
-    def from_factor(cls, lm: LMDP, D: Any, W: Any = None, *, alpha: float = 1.0) -> Library:
+    def from_factor(
+        cls, lm: LMDP, D: ArrayLike, W: ArrayLike | None = None, *, alpha: float = 1.0
+    ) -> Library:
         """Library of a layer from a non-negative factor ``D`` ``(n_interior, k)``."""
         D = _check_D(lm, D)
         scale = D.max(axis=0)

@@ -22,12 +22,12 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
+from numpy.typing import ArrayLike
 
 from hlmdp import solvers
 
@@ -36,7 +36,7 @@ ROW_SUM_TOL = 1e-9
 __all__ = ["ALPHA", "COST", "LMDP", "check_lmdp", "with_shadow_boundaries"]
 
 
-def _as_csr(P: Any) -> sp.csr_matrix:
+def _as_csr(P: ArrayLike | sp.spmatrix) -> sp.csr_matrix:
     if np.iscomplexobj(P.data if sp.issparse(P) else np.asarray(P)):
         raise TypeError("P must be real: transition probabilities have no imaginary part")
     if sp.issparse(P):
@@ -134,11 +134,11 @@ class LMDP:
 
     def __init__(
         self,
-        P: Any,
-        q: Any,
+        P: ArrayLike | sp.spmatrix,
+        q: ArrayLike,
         n_interior: int,
         *,
-        coords: Any = None,
+        coords: ArrayLike | None = None,
         name: str | None = None,
         meta: dict | None = None,
     ) -> None:
@@ -299,7 +299,7 @@ class LMDP:
         q_B[idx] = 1.0
         return q_B
 
-    def cell_index(self, cells: Any) -> np.ndarray:
+    def cell_index(self, cells: ArrayLike) -> np.ndarray:
         """Interior indices of grid cells given as ``(row, col)`` pairs (needs ``coords``)."""
         if self.coords is None:
             raise ValueError(f"{self.name} has no coords; cell lookup needs a grid domain")
@@ -318,7 +318,7 @@ class LMDP:
             out.append(lookup[tuple(c)])
         return np.array(out, dtype=np.int64)
 
-    def check_task(self, q_B: Any) -> np.ndarray:
+    def check_task(self, q_B: ArrayLike) -> np.ndarray:
         """Validate a task (or ``(n_boundary, k)`` stack of tasks) and return it as a float array copy.
 
         ``q_B = exp(r_B)`` with ``r_B <= 0`` (Sec. 2.3), so every entry must be finite and in ``[0, 1]``, as
@@ -346,7 +346,7 @@ class LMDP:
         return q_B
 
     # ---------------------------------------------------------------------------------- solving
-    def solve(self, q_B: Any = None, method: str = "direct", **options: Any) -> np.ndarray:
+    def solve(self, q_B: ArrayLike | None = None, method: str = "direct", **options: object) -> np.ndarray:
         """Optimal desirability over all states.
 
         Args:
@@ -367,7 +367,7 @@ class LMDP:
         """
         return solvers.solve(self, self.q_B if q_B is None else q_B, method=method, **options)
 
-    def log_solve(self, q_B: Any = None, **options: Any) -> np.ndarray:
+    def log_solve(self, q_B: ArrayLike | None = None, **options: object) -> np.ndarray:
         """``log z`` over all states, finite wherever a goal is reachable even if ``z`` underflows float64.
 
         Options: ``method`` (``"auto"``, ``"scaled"``, ``"newton"``, ``"power"``), ``tol`` (on ``log z``),
@@ -375,7 +375,7 @@ class LMDP:
         """
         return solvers.log_solve(self, self.q_B if q_B is None else q_B, **options)
 
-    def controlled(self, z: Any, *, log: bool = False) -> sp.csr_matrix:
+    def controlled(self, z: ArrayLike, *, log: bool = False) -> sp.csr_matrix:
         """Optimal controlled dynamics ``u(s'|s) = p(s'|s) z(s') / sum_k p(k|s) z(k)`` (Eqn 2.13).
 
         ``z`` is ``(n_states,)``; with ``log=True`` it is ``log z`` (from :meth:`log_solve`), which is exact
@@ -385,7 +385,9 @@ class LMDP:
         """
         return solvers.controlled(self.P, z, log=log)
 
-    def residual(self, z: Any, q_B: Any = None, *, relative: bool = True, log: bool = False) -> float:
+    def residual(
+        self, z: ArrayLike, q_B: ArrayLike | None = None, *, relative: bool = True, log: bool = False
+    ) -> float:
         """Largest Bellman residual of ``z`` (``|z - G P z|``) over interior states, and of ``z_B = q_B``.
 
         Relative by default (``|z - g| / max(z, g)``, 1 where ``z`` underflowed next to a reachable goal);
@@ -403,11 +405,11 @@ COST = 0.1  # interior state cost: r_I = -0.1
 
 
 def with_shadow_boundaries(
-    P_II: Any,
+    P_II: ArrayLike | sp.spmatrix,
     *,
     alpha: float = ALPHA,
     cost: float = COST,
-    coords: Any = None,
+    coords: ArrayLike | None = None,
     name: str | None = None,
     meta: dict | None = None,
 ) -> LMDP:

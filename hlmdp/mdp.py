@@ -9,10 +9,10 @@ stored here; the LMDP's shadow boundaries are not part of the action-based model
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 __all__ = ["GRID_ACTIONS", "GRID_MOVES", "ActionMDP", "grid_mdp", "grid_successors"]
 
@@ -79,14 +79,14 @@ class ActionMDP:
     def n_actions(self) -> int:
         return len(self.T)
 
-    def passive(self, policy: Any = None) -> sp.csr_matrix:
+    def passive(self, policy: ArrayLike | None = None) -> sp.csr_matrix:
         """Markov chain under a state-independent action distribution (uniform by default), Eqn A.1."""
         pi = np.full(self.n_actions, 1.0 / self.n_actions) if policy is None else np.asarray(policy, float)
         out = sum(p * Ta for p, Ta in zip(pi, self.T, strict=True))
         return sp.csr_matrix(out)
 
 
-def grid_successors(free: Any, moves: Any = GRID_MOVES) -> tuple[np.ndarray, np.ndarray]:
+def grid_successors(free: ArrayLike, moves: ArrayLike = GRID_MOVES) -> tuple[np.ndarray, np.ndarray]:
     """Cell reached by each move from each free cell; a move into a wall or off the grid stays put.
 
     Args:
@@ -112,7 +112,7 @@ def grid_successors(free: Any, moves: Any = GRID_MOVES) -> tuple[np.ndarray, np.
     return coords, targets
 
 
-def grid_mdp(free: Any, *, cost: float = 0.1, name: str = "grid") -> ActionMDP:
+def grid_mdp(free: ArrayLike, *, cost: float = 0.1, name: str = "grid") -> ActionMDP:
     """Deterministic 5-action grid MDP (up, down, left, right, stay); blocked moves stay put.
 
     States are the free cells in row-major order, the same indices as the grid LMDP's interior.

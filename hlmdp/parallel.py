@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TypeVar
 
 from hlmdp.utils import progress, quiet_default, quiet_progress, to_jsonable, write_json
 
@@ -113,14 +113,18 @@ def add_backend_arguments(p: argparse.ArgumentParser, *, what: str) -> None:
     p.add_argument("--address", default=None, help="ray/dask cluster address (default: start a local one)")
 
 
+T = TypeVar("T")
+R = TypeVar("R")
+
+
 def map(
-    fn: Callable[[Any], Any],
-    items: Iterable[Any],
+    fn: Callable[[T], R],
+    items: Iterable[T],
     *,
     backend: Backend | str = "serial",
     desc: str | None = None,
-    on_result: Callable[[int, Any], None] | None = None,
-) -> list[Any]:
+    on_result: Callable[[int, R], None] | None = None,
+) -> list[R]:
     """``[fn(x) for x in items]`` on a backend, results in input order.
 
     Args:
@@ -132,11 +136,11 @@ def map(
     """
     backend = Backend.of(backend)
     items = list(items)
-    out: list[Any] = [None] * len(items)
+    out: list[R | None] = [None] * len(items)
     quiet = quiet_default()  # handed on to the workers, whose progress bars it also silences
     bar = progress(total=len(items), desc=desc or getattr(fn, "__name__", "map"))
 
-    def done(i: int, r: Any) -> None:
+    def done(i: int, r: R) -> None:
         out[i] = r
         if on_result is not None:
             on_result(i, r)
@@ -161,7 +165,7 @@ def map(
     return out
 
 
-def _call(fn: Callable[[Any], Any], quiet: bool, x: Any) -> Any:
+def _call(fn: Callable[[T], R], quiet: bool, x: T) -> R:
     """``fn(x)`` in a worker, with the parent's progress setting (a context variable does not cross processes)."""
     with quiet_progress(quiet):
         return fn(x)
@@ -243,11 +247,11 @@ class CellWarning(UserWarning):
     """A stored sweep cell was unusable (not a finished cell of this sweep) and is run again."""
 
 
-def _digest(result: Any) -> str:
+def _digest(result: object) -> str:
     return hashlib.sha256(json.dumps(result, sort_keys=True).encode()).hexdigest()
 
 
-def _finished(path: Path, name: str, config: dict) -> Any:
+def _finished(path: Path, name: str, config: dict) -> object:
     """The stored result of a finished cell with this config, else None (a cell file that is not a
     finished cell of this sweep warns :class:`CellWarning`; one for another config is silently rerun)."""
     if not path.exists():
@@ -271,22 +275,22 @@ def _finished(path: Path, name: str, config: dict) -> Any:
     return None
 
 
-def _roundtrip(obj: Any) -> Any:
+def _roundtrip(obj: object) -> object:
     return json.loads(json.dumps(to_jsonable(obj)))
 
 
-def _run_cell(args: tuple[Callable[[dict], Any], dict]) -> Any:
+def _run_cell(args: tuple[Callable[[dict], object], dict]) -> object:
     fn, config = args
     return fn(config)
 
 
 def sweep(
-    fn: Callable[[dict], Any],
+    fn: Callable[[dict], object],
     cells: Mapping[str, dict],
     out: str | os.PathLike,
     *,
     backend: Backend | str = "serial",
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """Run ``fn(config)`` for every named cell, writing ``out/<name>.json`` as each finishes.
 
     Cells whose JSON already exists with the same config (a finished cell: files are written atomically)
@@ -300,7 +304,7 @@ def sweep(
     for name in cells:
         if not name or "/" in name or name.startswith("."):
             raise ValueError(f"cell name {name!r} must be a plain file name")
-    results: dict[str, Any] = {}
+    results: dict[str, object] = {}
     todo = []
     for name in cells:
         stored = _finished(out / f"{name}.json", name, cells[name])
@@ -309,7 +313,7 @@ def sweep(
         else:
             results[name] = stored
 
-    def save(i: int, r: Any) -> None:
+    def save(i: int, r: object) -> None:
         name = todo[i]
         plain = _roundtrip(r)  # fresh and resumed results have the same (JSON) types
         write_json(

@@ -13,10 +13,14 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from tqdm.auto import tqdm
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "as_generator",
@@ -84,7 +88,7 @@ def progress(
     total: int | None = None,
     desc: str | None = None,
     quiet: bool | None = None,
-    **kw: Any,
+    **kw: object,
 ):
     """A tqdm progress bar, silent under :func:`quiet_progress`, ``CI=true`` or ``HLMDP_QUIET=1``
     (``quiet`` overrides all of them for this bar)."""
@@ -161,7 +165,7 @@ def output_file(path: str | os.PathLike, what: str = "output file") -> Path:
     return p
 
 
-def to_jsonable(obj: Any) -> Any:
+def to_jsonable(obj: object) -> object:
     """Convert numpy scalars/arrays (and nested containers) to JSON-serialisable Python objects."""
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
@@ -181,7 +185,7 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def write_json(path: str | os.PathLike, obj: Any) -> Path:
+def write_json(path: str | os.PathLike, obj: object) -> Path:
     """Write ``obj`` as indented JSON atomically (temp file, then rename)."""
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -189,7 +193,7 @@ def write_json(path: str | os.PathLike, obj: Any) -> Path:
     return path
 
 
-def save_figure(fig: Any, path: str | os.PathLike, **savefig_kw: Any) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike, **savefig_kw: object) -> Path:
     """Save a matplotlib figure as PNG atomically (temp file, then rename) and close it."""
     import matplotlib.pyplot as plt  # matplotlib is heavy: loaded only by code that plots
 
@@ -211,7 +215,7 @@ def versions() -> dict[str, str]:
     return out
 
 
-def smooth(x: Any, k: int = 10, axis: int = -1) -> np.ndarray:
+def smooth(x: ArrayLike, k: int = 10, axis: int = -1) -> np.ndarray:
     """Centred moving average of Eqn A.6 (window ``k``; the window shrinks at both ends).
 
     ``x_hat[i]`` is the mean of ``x[max(i - k//2, 0) : min(i + k//2, n - 1) + 1]``.

@@ -12,10 +12,11 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TypeVar
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from hlmdp.utils import as_generator, progress, quiet_progress
 
@@ -30,7 +31,7 @@ __all__ = [
 ]
 
 
-def check_schedule(runs: Any, alpha0: float, decay: float) -> None:
+def check_schedule(runs: object, alpha0: float, decay: float) -> None:
     """Shared argument checks of the batched learners: ``runs >= 1``, ``alpha0`` in (0, 1], ``decay >= 0``."""
     if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
         raise ValueError(f"runs must be a positive int, got {runs!r}")
@@ -40,7 +41,7 @@ def check_schedule(runs: Any, alpha0: float, decay: float) -> None:
         raise ValueError(f"decay must be >= 0, got {decay}")
 
 
-def learning_rate(epoch: Any, alpha0: float = 1.0, decay: float = 0.05) -> Any:
+def learning_rate(epoch: ArrayLike, alpha0: float = 1.0, decay: float = 0.05) -> np.ndarray | float:
     """Learning-rate schedule of Eqn A.5: ``alpha0 / (1 + decay * epoch)``.
 
     Args:
@@ -100,7 +101,7 @@ class Curves:
         )
 
 
-def padded_rows(P: sp.csr_matrix, rows: Any = None) -> tuple[np.ndarray, np.ndarray]:
+def padded_rows(P: sp.csr_matrix, rows: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Padded neighbour tables of the given CSR rows, built once for vectorised sampling.
 
     Args:
@@ -140,7 +141,7 @@ def draw(weights: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
     return np.minimum(k, weights.shape[1] - 1)
 
 
-def _check_positive_int(name: str, value: Any) -> int:
+def _check_positive_int(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
         raise ValueError(f"{name} must be a positive int, got {value!r}")
     return int(value)
@@ -193,7 +194,7 @@ class BatchedLearner(ABC):
         """``(runs,)`` learning rates at each run's current epoch (Eqn A.5)."""
         return learning_rate(self.epoch, self.alpha0, self.decay)
 
-    def per_run(self, x0: Any, shape: tuple[int, ...], fill: float, name: str) -> np.ndarray:
+    def per_run(self, x0: ArrayLike | None, shape: tuple[int, ...], fill: float, name: str) -> np.ndarray:
         """A fresh ``(runs, *shape)`` estimate: ``fill`` everywhere for ``x0=None``, else ``x0`` given
         once for all runs (``shape``) or per run (``(runs, *shape)``), copied. Values are the caller's to check."""
         if x0 is None:
@@ -210,7 +211,7 @@ class BatchedLearner(ABC):
             )
         return x
 
-    def check_train(self, epochs: Any, max_steps: Any) -> tuple[int, int]:
+    def check_train(self, epochs: object, max_steps: object) -> tuple[int, int]:
         """Validate :meth:`train`'s arguments and that a task is set; return them as ints."""
         epochs = _check_positive_int("epochs", epochs)
         max_steps = _check_positive_int("max_steps", max_steps)
@@ -237,14 +238,17 @@ class BatchedLearner(ABC):
         """One episode of every run in lockstep: ``(runs,)`` steps taken and ``(runs,)`` success."""
 
 
+Task = TypeVar("Task")  # what a learner's set_task takes: a q_B array, or Q-learning's goal states
+
+
 def run_sequence(
     agent: BatchedLearner,
-    tasks: Sequence[Any],
+    tasks: Sequence[Task],
     epochs: int,
     max_steps: int,
     *,
     desc: str = "",
-    start: Callable[[int, Any], Any] | None = None,
+    start: Callable[[int, Task], ArrayLike | None] | None = None,
 ) -> Curves:
     """Present ``tasks`` one after another, ``epochs`` episodes each; the curves concatenated.
 

@@ -8,11 +8,10 @@ The initialisation is what the offline agent adds to the flat one: a composition
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hlmdp.agents.base import run_sequence
 from hlmdp.agents.zlearning import ZLearning
@@ -45,7 +44,7 @@ class MLMDPResult:
     z: np.ndarray
 
 
-def _task_columns(lm: LMDP, tasks: Any) -> np.ndarray:
+def _task_columns(lm: LMDP, tasks: ArrayLike) -> np.ndarray:
     """Tasks as the columns of an ``(n_boundary, n_tasks)`` array, each validated."""
     if isinstance(tasks, np.ndarray) and tasks.ndim == 2:
         Q = lm.check_task(tasks)
@@ -59,32 +58,41 @@ def _task_columns(lm: LMDP, tasks: Any) -> np.ndarray:
     return Q
 
 
-def _initialiser(
-    agent: ZLearning, init: str, library: TaskBasis | None, compose_method: str, task_error: np.ndarray
-) -> Callable[[int, np.ndarray], np.ndarray | None]:
-    """``start(j, q_B) -> z0`` for :func:`~hlmdp.agents.base.run_sequence` (``None``: z = 1, appendix A.2).
+class _Initialiser:
+    """``start(j, q_B) -> z0`` for :func:`~hlmdp.agents.base.run_sequence` (``None``: z = 1, appendix A.2)
+    that records each task's initialisation error ``||z0_I - z*_I||`` per run, and for ``"exact"`` the
+    composition's task-similarity error."""
 
-    ``"exact"`` also records the composition's task-similarity error in ``task_error[j]``.
-    """
-    nI = agent.n_interior
+    def __init__(
+        self, agent: ZLearning, init: str, library: TaskBasis | None, compose_method: str, z_star: np.ndarray
+    ) -> None:
+        self.agent, self.init, self.library, self.compose_method = agent, init, library, compose_method
+        self.z_star = z_star  # (n_interior, n_tasks)
+        self.init_error = np.zeros((agent.runs, z_star.shape[1]))
+        self.task_error = np.full(z_star.shape[1], np.nan)
 
-    def start(j: int, q_B: np.ndarray) -> np.ndarray | None:
-        if init == "exact":
-            comp = library.compose(q_B, method=compose_method)
-            task_error[j] = comp.error
+    def __call__(self, j: int, q_B: np.ndarray) -> np.ndarray | None:
+        z0 = self._estimate(j, q_B)
+        nI, runs = self.agent.n_interior, self.agent.runs
+        z0_I = np.ones(nI) if z0 is None else z0[..., :nI]
+        self.init_error[:, j] = np.linalg.norm(np.broadcast_to(z0_I, (runs, nI)) - self.z_star[:, j], axis=1)
+        return z0
+
+    def _estimate(self, j: int, q_B: np.ndarray) -> np.ndarray | None:
+        if self.init == "exact":
+            comp = self.library.compose(q_B, method=self.compose_method)
+            self.task_error[j] = comp.error
             return np.maximum(comp.z, 0.0)
-        if init == "rollover" and j > 0:
-            z0 = np.array(agent.z, dtype=np.float64)
-            z0[:, nI:] = q_B
+        if self.init == "rollover" and j > 0:
+            z0 = np.array(self.agent.z, dtype=np.float64)
+            z0[:, self.agent.n_interior :] = q_B
             return z0
         return None  # the flat agent's blank slate
-
-    return start
 
 
 def offline_mlmdp(
     lm: LMDP,
-    tasks: Any,
+    tasks: ArrayLike,
     *,
     init: str = "exact",
     library: TaskBasis | None = None,
@@ -93,7 +101,7 @@ def offline_mlmdp(
     max_steps: int = 100,
     runs: int = 1,
     seed: int | np.random.Generator | None = None,
-    **agent_options: Any,
+    **agent_options: str | float,
 ) -> MLMDPResult:
     """The offline multitask LMDP (Alg. 1) over a sequence of tasks, batched over ``runs``.
 
@@ -133,25 +141,9 @@ def offline_mlmdp(
         raise ValueError(f"epochs and max_steps must be >= 1, got {epochs}, {max_steps}")
     if init == "exact" and library is None:
         library = TaskBasis.from_lmdp(lm)
-    nI, n_tasks = lm.n_interior, Q.shape[1]
-    z_star = lm.solve(Q)[:nI]  # (n_interior, n_tasks) for the initialisation errors
+    z_star = lm.solve(Q)[: lm.n_interior]  # (n_interior, n_tasks) for the initialisation errors
     agent = ZLearning(lm, runs, seed=as_generator(seed), **agent_options)
-    init_error = np.zeros((runs, n_tasks))
-    task_error = np.full(n_tasks, np.nan)
-    initial = _initialiser(agent, init, library, compose_method, task_error)
-
-    def start(j: int, q_B: np.ndarray) -> np.ndarray | None:
-        z0 = initial(j, q_B)
-        z0_I = np.ones(nI) if z0 is None else z0[..., :nI]
-        init_error[:, j] = np.linalg.norm(np.broadcast_to(z0_I, (runs, nI)) - z_star[:, j], axis=1)
-        return z0
-
+    start = _Initialiser(agent, init, library, compose_method, z_star)
     with quiet_progress():  # one step of its callers' loops: no progress bar of its own
         curves = run_sequence(agent, list(Q.T), epochs, max_steps, start=start)
-    return MLMDPResult(
-        steps=curves.steps,
-        success=curves.success,
-        init_error=init_error,
-        task_error=task_error,
-        z=np.array(agent.z),
-    )
+    return MLMDPResult(curves.steps, curves.success, start.init_error, start.task_error, np.array(agent.z))

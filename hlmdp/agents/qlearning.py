@@ -17,9 +17,8 @@ with the same episode rules and learning-rate schedule as :class:`~hlmdp.agents.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hlmdp.agents.base import BatchedLearner, draw, padded_rows
 from hlmdp.mdp import ActionMDP
@@ -82,7 +81,7 @@ class QLearning(BatchedLearner):
         self.Q = np.zeros((self.runs, n, A))
         self.goals: np.ndarray | None = None
 
-    def set_task(self, goals: Any, Q0: Any = None) -> None:
+    def set_task(self, goals: ArrayLike, Q0: ArrayLike | None = None) -> None:
         """Start a new task with goal states ``goals`` (indices); reset ``Q`` and the epoch counter.
 
         Args:

@@ -40,9 +40,8 @@ uniform per run and step; ``self.z`` is updated in place (kept C-contiguous).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hlmdp.agents.base import BatchedLearner, Curves, learning_rate, padded_rows
 from hlmdp.lmdp import LMDP
@@ -168,7 +167,7 @@ class ZLearning(BatchedLearner):
             self.set_task(lm.q_B)
 
     # ------------------------------------------------------------------------------------ tasks
-    def set_task(self, q_B: Any, z0: Any = None) -> None:
+    def set_task(self, q_B: ArrayLike, z0: ArrayLike | None = None) -> None:
         """Start a new task.
 
         Args:

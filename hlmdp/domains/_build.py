@@ -7,16 +7,16 @@ The shadow boundaries (:func:`hlmdp.lmdp.with_shadow_boundaries`) and the move t
 from __future__ import annotations
 
 import warnings
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from hlmdp.lmdp import ALPHA, COST, LMDP, with_shadow_boundaries
 from hlmdp.mdp import GRID_MOVES, grid_successors
 
 
-def check_int(name: str, value: Any, minimum: int, what: str | None = None) -> int:
+def check_int(name: str, value: object, minimum: int, what: str | None = None) -> int:
     """A domain size: an int ``>= minimum`` (``TypeError`` / ``ValueError`` naming it; ``what`` names the domain)."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise TypeError(f"{name} must be an int, got {type(value).__name__}")
@@ -69,7 +69,7 @@ def parse_layout(rows: list[str] | str) -> np.ndarray:
 
 
 def grid_passive(
-    free: np.ndarray, moves: np.ndarray = GRID_MOVES, probs: Any = None
+    free: np.ndarray, moves: np.ndarray = GRID_MOVES, probs: ArrayLike | None = None
 ) -> tuple[sp.csr_matrix, np.ndarray]:
     """Passive dynamics of a random policy on a grid; a move into a wall or off the grid stays put.
 

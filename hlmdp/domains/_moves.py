@@ -8,10 +8,9 @@ matching :class:`~hlmdp.mdp.ActionMDP` has one deterministic CSR matrix per acti
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from hlmdp.mdp import ActionMDP
 
@@ -30,7 +29,7 @@ def successor_mdp(
     actions: tuple[str, ...],
     *,
     cost: float,
-    coords: Any = None,
+    coords: ArrayLike | None = None,
     name: str,
     meta: dict | None = None,
 ):

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from hlmdp.domains._build import check_int
 from hlmdp.lmdp import ALPHA, COST, LMDP, with_shadow_boundaries
@@ -14,7 +13,7 @@ from hlmdp.lmdp import ALPHA, COST, LMDP, with_shadow_boundaries
 THESIS_DRIFT = (6 / 9, 2 / 9, 1 / 9)
 
 
-def _check_probs(drift: Any) -> np.ndarray:
+def _check_probs(drift: ArrayLike) -> np.ndarray:
     p = np.asarray(drift, dtype=np.float64)
     if p.shape != (3,) or np.any(p < 0) or abs(p.sum() - 1) > 1e-9:
         raise ValueError(f"drift must be three probabilities (left, stay, right) summing to 1, got {drift!r}")
@@ -36,7 +35,9 @@ def _chain(n: int, probs: np.ndarray, wrap: bool) -> sp.csr_matrix:
     return P
 
 
-def corridor(n: int = 25, drift: Any = None, *, alpha: float = ALPHA, cost: float = COST) -> LMDP:
+def corridor(
+    n: int = 25, drift: ArrayLike | None = None, *, alpha: float = ALPHA, cost: float = COST
+) -> LMDP:
     """1-D corridor of ``n`` cells; passive moves ``drift = (left, stay, right)`` (uniform by default).
 
     A move off either end stays put. ``coords`` are ``(0, i)`` so the corridor is a 1 x n grid.

@@ -183,8 +183,11 @@ def test_log_space_composition_gives_the_policy_where_z_underflows():
     np.testing.assert_allclose(comp.w, [1.0, 1.0], atol=1e-12)
     ref = lm.log_solve(q_B)
     interior = slice(0, lm.n_interior)
-    np.testing.assert_allclose(comp.z[interior], ref[interior], rtol=1e-10, atol=1e-8)  # ... log z does not
-    D = abs(lm.controlled(comp.z, log=True) - lm.controlled(ref, log=True))
+    assert comp.z is None  # composed in log space: only log z is given
+    np.testing.assert_allclose(
+        comp.log_z[interior], ref[interior], rtol=1e-10, atol=1e-8
+    )  # ... log z does not
+    D = abs(lm.controlled(comp.log_z, log=True) - lm.controlled(ref, log=True))
     assert D.max() < 1e-8
     sub = basis.subset([1]).reweighted([2.0])
     np.testing.assert_allclose(sub.log_Z[:, 0], basis.log_Z[:, 1] + np.log(2.0))
