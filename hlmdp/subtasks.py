@@ -9,6 +9,7 @@ Contents:
 * :class:`SubtaskNMF` -- scikit-learn style estimator (``fit``; learned ``D_``, ``W_``, ``reconstruction_err_``).
 * :func:`warm_nmf_path` -- the fits at ``k = k_min..k_max``, each warm-started from the one before (monotone).
 * :func:`reweighted_basis` -- ``Z diag(w)`` for a task distribution.
+* :func:`implied_boundary_reward` -- ``z_B = N^{-1} (I - M) z_I`` (re-exported from :mod:`hlmdp.tasks`).
 * rank selection: :func:`kl_divergence`, :func:`error_steps`, :func:`knee`, :func:`spectrum_groups`,
   :func:`gavish_donoho_threshold`, :func:`gavish_donoho_rank`.
 * subtask comparison (Sec. 5.3): :func:`state_weights` (Eqn 5.1), :func:`instability` (Eqn 5.2),
@@ -25,13 +26,12 @@ from typing import Any
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
-from numpy.typing import ArrayLike
 from sklearn.decomposition import NMF
 from sklearn.exceptions import ConvergenceWarning as SklearnConvergenceWarning
 
 from hlmdp.lmdp import LMDP
 from hlmdp.solvers import ConvergenceWarning
-from hlmdp.tasks import TaskBasis
+from hlmdp.tasks import TaskBasis, implied_boundary_reward
 
 __all__ = [
     "SubtaskNMF",
@@ -39,6 +39,7 @@ __all__ = [
     "error_steps",
     "gavish_donoho_rank",
     "gavish_donoho_threshold",
+    "implied_boundary_reward",
     "instability",
     "kl_divergence",
     "knee",
@@ -60,7 +61,7 @@ NMF_DEFAULTS = {
 }
 
 
-def _check_nonneg_matrix(X: ArrayLike | sp.spmatrix, name: str) -> np.ndarray:
+def _check_nonneg_matrix(X: Any, name: str) -> np.ndarray:
     X = np.array(X, dtype=np.float64)
     if X.ndim != 2:
         raise ValueError(f"{name} must be a 2-D (n_interior, n_tasks) matrix, got shape {X.shape}")
@@ -174,12 +175,12 @@ class SubtaskNMF:
 
 
 def warm_nmf_path(
-    Z: ArrayLike,
-    ks: Sequence[int],
+    Z: Any,
+    ks: Any,
     *,
     independent: Sequence[SubtaskNMF] | None = None,
     max_halvings: int = 40,
-    **nmf_options: object,
+    **nmf_options: Any,
 ) -> list[SubtaskNMF]:
     """NMF fits at consecutive ranks, each warm-started from the fit before: a monotone error curve.
 
@@ -220,23 +221,20 @@ def warm_nmf_path(
             D, W = prev.D_, prev.W_
             start = _warm_start(Z, D, W, _clipped_kl(Z, D @ W), max_halvings)
             if start is None:
-                path.append(_padded(prev, k, nmf_options))
+                pad = SubtaskNMF(k, **nmf_options)
+                pad.D_, pad.W_ = (
+                    np.hstack([D, np.zeros((D.shape[0], 1))]),
+                    np.vstack([W, np.zeros((1, W.shape[1]))]),
+                )
+                pad.divergence_, pad.frobenius_err_, pad.n_iter_ = prev.divergence_, prev.frobenius_err_, 0
+                pad.reconstruction_err_ = prev.reconstruction_err_
+                path.append(pad)
                 continue
             fit = SubtaskNMF(k, **nmf_options).fit(Z, D0=start[0], W0=start[1])
             if independent is not None and independent[i].reconstruction_err_ < fit.reconstruction_err_:
                 fit = independent[i]
             path.append(fit)
     return path
-
-
-def _padded(prev: SubtaskNMF, k: int, nmf_options: dict) -> SubtaskNMF:
-    """The fit ``prev`` at rank ``k = prev's + 1``: its factors padded with a zero component (same divergence)."""
-    D, W = prev.D_, prev.W_
-    pad = SubtaskNMF(k, **nmf_options)
-    pad.D_, pad.W_ = np.hstack([D, np.zeros((D.shape[0], 1))]), np.vstack([W, np.zeros((1, W.shape[1]))])
-    pad.divergence_, pad.frobenius_err_, pad.n_iter_ = prev.divergence_, prev.frobenius_err_, 0
-    pad.reconstruction_err_ = prev.reconstruction_err_
-    return pad
 
 
 def _clipped_kl(Z: np.ndarray, B: np.ndarray) -> float:
@@ -267,7 +265,7 @@ def _warm_start(Z: np.ndarray, D: np.ndarray, W: np.ndarray, div: float, max_hal
     return None
 
 
-def kl_divergence(A: ArrayLike, B: ArrayLike) -> float:
+def kl_divergence(A: Any, B: Any) -> float:
     """Generalised KL divergence ``sum a ln(a / b) - a + b`` (Eqn 3.11), with ``0 ln 0 = 0``."""
     A = np.asarray(A, dtype=np.float64)
     B = np.asarray(B, dtype=np.float64)
@@ -279,7 +277,7 @@ def kl_divergence(A: ArrayLike, B: ArrayLike) -> float:
     return float(np.sum(t - A + B))
 
 
-def reweighted_basis(Z: ArrayLike, weights: ArrayLike) -> np.ndarray:
+def reweighted_basis(Z: Any, weights: Any) -> np.ndarray:
     """``Z diag(w)``: the task basis for a distribution over tasks (Sec. 3.3).
 
     Args:
@@ -296,7 +294,7 @@ def reweighted_basis(Z: ArrayLike, weights: ArrayLike) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------- rank selection
-def error_steps(k: ArrayLike, err: ArrayLike) -> list[int]:
+def error_steps(k: Any, err: Any) -> list[int]:
     """Steps of a reconstruction-error curve: the ``k`` where adding the k-th subtask helps more than both
     the (k-1)-th and the (k+1)-th did, ranked by how much more.
 
@@ -326,7 +324,7 @@ def error_steps(k: ArrayLike, err: ArrayLike) -> list[int]:
     return [int(k[i + 1]) for i in idx]
 
 
-def knee(k: ArrayLike, err: ArrayLike) -> int:
+def knee(k: Any, err: Any) -> int:
     """Knee of a decreasing error curve: the point farthest below the chord from first to last point
     (Kneedle, on the curve rescaled to the unit square)."""
     k = np.asarray(k, dtype=np.float64)
@@ -343,7 +341,7 @@ def knee(k: ArrayLike, err: ArrayLike) -> int:
     return int(k[np.argmax((1 - x) - y)])
 
 
-def spectrum_groups(s: ArrayLike, *, rtol: float = 1e-6) -> list[int]:
+def spectrum_groups(s: Any, *, rtol: float = 1e-6) -> list[int]:
     """Sizes of groups of (numerically) equal singular values, in decreasing order of value.
 
     Consecutive sorted singular values belong to one group when ``s_i - s_{i+1} <= rtol * s_i``.
@@ -368,7 +366,7 @@ def _lambda_star(beta: float) -> float:
     return float(np.sqrt(2 * (beta + 1) + 8 * beta / (beta + 1 + np.sqrt(beta**2 + 14 * beta + 1))))
 
 
-def gavish_donoho_threshold(X: ArrayLike, sigma: float | None = None) -> float:
+def gavish_donoho_threshold(X: Any, sigma: float | None = None) -> float:
     """Optimal hard threshold for the singular values of ``X = X_0 + sigma Y`` (Gavish & Donoho 2014).
 
     * ``sigma=None`` (unknown noise): ``omega(beta) * median(s)``, ``omega = 2.858`` for a square matrix
@@ -395,7 +393,7 @@ def gavish_donoho_threshold(X: ArrayLike, sigma: float | None = None) -> float:
     return float(_lambda_star(beta) * np.sqrt(n) * sigma)
 
 
-def gavish_donoho_rank(X: ArrayLike, sigma: float | None = None) -> int:
+def gavish_donoho_rank(X: Any, sigma: float | None = None) -> int:
     """Number of singular values of ``X`` strictly above :func:`gavish_donoho_threshold`."""
     tau = gavish_donoho_threshold(X, sigma)  # validates X
     s = np.linalg.svd(np.asarray(X, dtype=np.float64), compute_uv=False)
@@ -403,7 +401,7 @@ def gavish_donoho_rank(X: ArrayLike, sigma: float | None = None) -> int:
 
 
 # ------------------------------------------------------------------------------ subtask comparison
-def state_weights(D: ArrayLike, Z: ArrayLike) -> np.ndarray:
+def state_weights(D: Any, Z: Any) -> np.ndarray:
     """Representation of each singleton task in the library ``D`` (Eqn 5.1): ``w_s = argmin ||D w - z_s||^2``.
 
     Args:
@@ -422,7 +420,7 @@ def state_weights(D: ArrayLike, Z: ArrayLike) -> np.ndarray:
     return np.linalg.lstsq(D, Z, rcond=None)[0].T
 
 
-def instability(lm: LMDP, D: ArrayLike, *, Z: ArrayLike | None = None) -> np.ndarray:
+def instability(lm: LMDP, D: Any, *, Z: Any = None) -> np.ndarray:
     """Instability of each state's representation in the library ``D`` (Eqn 5.2).
 
     ``g_s = sum_i p_is ||w_i - w_s||^2`` with ``w_s`` from :func:`state_weights` and, in the row
@@ -476,7 +474,7 @@ def betweenness(lm: LMDP, *, normalized: bool = True) -> np.ndarray:
     return np.array([b[i] for i in range(lm.n_interior)])
 
 
-def orthogonality(D: ArrayLike, *, normalise: bool = True) -> np.ndarray:
+def orthogonality(D: Any, *, normalise: bool = True) -> np.ndarray:
     """Diagonal dominance of ``D^T D`` (Fig 4.4): ``d_i = G_ii / sum_j G_ji`` with ``G = D^T D``.
 
     Args:
