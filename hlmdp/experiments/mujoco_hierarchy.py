@@ -124,7 +124,7 @@ def regions(targets):
     ]
 
 
-def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
+def build_hierarchies(lm, specs: list) -> tuple[dict, dict]:
     """One :class:`Hierarchy` per layer-size list (``"heuristic"`` resolved); prefixes share layers.
 
     Returns ``({tuple(sizes): Hierarchy}, {name: build seconds})``; the deepest lists are built first so that
@@ -132,9 +132,7 @@ def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
     """
     resolved = [heuristic_sizes(lm.n_interior) if s == "heuristic" else [int(k) for k in s] for s in specs]
     out, secs = {}, {}
-    for sizes in progress(
-        sorted(resolved, key=len, reverse=True), total=len(resolved), desc="NMF", quiet=quiet
-    ):
+    for sizes in progress(sorted(resolved, key=len, reverse=True), total=len(resolved), desc="NMF"):
         t = tuple(sizes)
         if t in out:
             continue
@@ -149,9 +147,7 @@ def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
     return out, secs
 
 
-def run_graph(
-    gcfg: GraphSettings, cfg: MujocoHierarchyConfig, seeds: list[int], *, quiet: bool
-) -> tuple[dict, object, dict]:
+def run_graph(gcfg: GraphSettings, cfg: MujocoHierarchyConfig, seeds: list[int]) -> tuple[dict, object, dict]:
     """All agents on one scene's graph; returns (results, graph, {name: run 0's final z_eff of the last task})."""
 
     t0 = time.perf_counter()
@@ -164,13 +160,13 @@ def run_graph(
     specs = [[k] for k in gcfg.ks] + [gcfg.deep]
     if gcfg.subtask_k:
         specs.append([gcfg.subtask_k])  # the drawn library, also when no agent uses it
-    hier, nmf_s = build_hierarchies(lm, specs, quiet=quiet)
+    hier, nmf_s = build_hierarchies(lm, specs)
     ss = np.random.SeedSequence(seeds)
     R, E, T = len(seeds), cfg.epochs, cfg.max_steps
     agents, final, library_steps = {}, {}, {}
     t = time.perf_counter()
     flat = ZLearning(lm, R, seed=ss)
-    c = run_sequence(flat, tasks, E, T, quiet=quiet, desc=f"{gcfg.scene} flat")
+    c = run_sequence(flat, tasks, E, T, desc=f"{gcfg.scene} flat")
     agents["flat"] = _timed(c, E, t) | diagnostics(flat, tasks[-1])
     final["flat"] = flat.z[0].copy()
     order = [(k,) for k in gcfg.ks]
@@ -187,7 +183,7 @@ def run_graph(
             name = base if weighting == "narrative" else f"{base}_{weighting}"
             t = time.perf_counter()
             agent = OnlineMLMDP(lm, R, h, seed=ss, weighting=weighting)
-            c = run_sequence(agent, tasks, E, T, quiet=quiet, desc=f"{gcfg.scene} {name}")
+            c = run_sequence(agent, tasks, E, T, desc=f"{gcfg.scene} {name}")
             agents[name] = _timed(c, E, t) | {"sizes": list(sizes)}
             final[name] = agent.effective_z(np.arange(1))[0]  # run 0's final controller (before the probe)
             agents[name] |= diagnostics(agent, tasks[-1], probes=cfg.probes, seed=seeds[0])
@@ -256,11 +252,11 @@ def execute_final(graph, final: dict, cfg: MujocoHierarchyConfig, seed: int) -> 
     return out
 
 
-def run(config: MujocoHierarchyConfig, seeds, *, quiet):
+def run(config: MujocoHierarchyConfig, seeds):
     t_all = time.perf_counter()
     out = {"graphs": {}}
     for key, gcfg in config.graphs.items():
-        res, graph, final = run_graph(gcfg, config, seeds, quiet=quiet)
+        res, graph, final = run_graph(gcfg, config, seeds)
         if config.execute and key == config.execute.graph:
             res["execute"] = execute_final(graph, final, config, seeds[0])
         out["graphs"][key] = res

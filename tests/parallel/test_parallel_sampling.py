@@ -63,8 +63,10 @@ def negate(x):
 def test_a_started_ray_cluster_is_reused(ray_cluster):
     import ray  # optional extra (the fixture skips without it)
 
-    assert ray.is_initialized() and not parallel.init_ray(workers=2)  # already running: not started again
-    assert parallel.map(negate, [1, 2], backend=ray_cluster, quiet=True) == [-1, -2]
+    assert ray.is_initialized() and not parallel.init_ray(
+        parallel.Backend("ray", workers=2)
+    )  # already running: not started again
+    assert parallel.map(negate, [1, 2], backend=ray_cluster) == [-1, -2]
     assert ray.is_initialized()  # a map on a running cluster leaves it running
 
 
@@ -132,7 +134,7 @@ def test_simulator_threads_follow_hlmdp_threads(monkeypatch):
     assert _threads(None) == 3
     monkeypatch.delenv("HLMDP_THREADS")
     # parallel workers pin MuJoCo to one thread
-    assert parallel.map(_threads, [0, 1], backend="process", workers=2, quiet=True) == [1, 1]
+    assert parallel.map(_threads, [0, 1], backend=Backend("process", workers=2)) == [1, 1]
 
 
 def test_demo_cli_samples_on_a_process_pool(tmp_path, monkeypatch):
@@ -185,6 +187,6 @@ def _build_cached(cache_root):
 
 def test_concurrent_builds_of_one_graph_sample_it_once(tmp_path):
     """Two processes asking for the same uncached graph: one samples it, the other waits and loads it."""
-    got = parallel.map(_build_cached, [str(tmp_path)] * 2, backend="process", workers=2, quiet=True)
+    got = parallel.map(_build_cached, [str(tmp_path)] * 2, backend=Backend("process", workers=2))
     assert sorted(f for f, _ in got) == [False, True] and got[0][1] == got[1][1]
     assert len(list((tmp_path / "mujoco").glob("tiny-*.npz"))) == 1
