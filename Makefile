@@ -3,17 +3,23 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+DOCS_STAMP := $(VENV)/.docs-installed
 OUT    ?= results/demo
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: demo test bench bench-scale lint imports experiments wheel-check osmesa clean
+.PHONY: demo test docs bench bench-scale lint imports experiments wheel-check osmesa clean
 
 $(STAMP): pyproject.toml Makefile  # Makefile: a changed install line (e.g. the extras) reinstalls
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,ray,dask]'  # ray, dask: their backends' tests run on local clusters
 	touch $(STAMP)
+
+# The docs extra (Sphinx, MyST, the theme) on top of the venv, only for `make docs`.
+$(DOCS_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[docs]'
+	touch $(DOCS_STAMP)
 
 # OSMesa for headless MuJoCo rendering: installed with apt-get when missing and possible.
 osmesa:
@@ -30,6 +36,11 @@ demo: $(STAMP) osmesa
 # The Ray and Dask tests share one local 2-CPU cluster per test session (tests/parallel/conftest.py).
 test: $(STAMP) osmesa
 	$(PY) -m pytest -q -n 2
+
+# The documentation site (docs/, Sphinx): warnings are errors; the API pages are generated from the package.
+docs: $(DOCS_STAMP) osmesa
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 bench: $(STAMP) osmesa
 	$(PY) -m benchmarks
@@ -56,12 +67,12 @@ wheel-check: $(STAMP) osmesa
 	echo "wheel-check: ok"
 
 lint: imports
-	$(VENV)/bin/ruff check hlmdp tests benchmarks
-	$(VENV)/bin/ruff format --check hlmdp tests benchmarks
+	$(VENV)/bin/ruff check hlmdp tests benchmarks examples docs/conf.py
+	$(VENV)/bin/ruff format --check hlmdp tests benchmarks examples docs/conf.py
 
 # The import contracts of .importlinter: layers point one way, no cycles, private modules stay private.
 imports: $(STAMP)
 	$(VENV)/bin/lint-imports --no-cache
 
 clean:
-	rm -rf $(VENV) results .cache
+	rm -rf $(VENV) results .cache docs/_build docs/api

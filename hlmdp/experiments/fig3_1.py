@@ -14,7 +14,7 @@ No learning, so no z-learning update is involved. Results per panel and blend: `
 ``velocity`` (expected displacement ``E_u[s' - s]`` over interior successors under the optimal controlled
 dynamics, the policy's direction), ``split`` (the cell where the policy turns from heading to the left
 goal to heading to the right one, i.e. the first cell between the goals with velocity > 0) and
-``compose_error`` (max |composed z - directly solved z|).
+``compose_error`` (``max |composed z - directly solved z|``).
 """
 
 from __future__ import annotations

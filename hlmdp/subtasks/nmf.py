@@ -72,8 +72,8 @@ class SubtaskNMF(TransformerMixin, BaseEstimator):
         tol, alpha_W, alpha_H, l1_ratio, verbose, shuffle: as :class:`sklearn.decomposition.NMF`, with its
             defaults.
 
-    Learned attributes (after :meth:`fit`):
-        D_: ``(n_interior, k)`` data matrix, the distilled subtasks' desirabilities (scikit-learn's ``W``).
+    Attributes:
+        D_: (learned by :meth:`fit`, as every name ending in ``_``) ``(n_interior, k)`` data matrix, the distilled subtasks' desirabilities (scikit-learn's ``W``).
         W_: ``(k, n_tasks)`` non-negative weights (scikit-learn's ``components_``).
         reconstruction_err_: scikit-learn's ``reconstruction_err_`` (for the KL loss,
             ``sqrt(2 * divergence)``).
