@@ -356,7 +356,7 @@ def _config(config: DemoConfig | None, options: dict[str, Any]) -> DemoConfig:
     backend = options.pop("backend", cfg.backend)
     if "workers" in options or "address" in options:
         kind = backend.kind if isinstance(backend, Backend) else backend
-        backend = Backend.of(kind, options.pop("workers", None), options.pop("address", None))
+        backend = Backend(kind, options.pop("workers", None), options.pop("address", None))
     return dataclasses.replace(cfg, backend=Backend.of(backend), **options)
 
 
