@@ -15,7 +15,6 @@ Contents (every name is importable from :mod:`hlmdp.subtasks`):
 * :mod:`hlmdp.subtasks.compare` -- subtask comparison (Sec. 5.3): :func:`state_weights` (Eqn 5.1),
   :func:`instability` (Eqn 5.2), :func:`betweenness` (networkx); :func:`orthogonality`, the
   diagonal-dominance measure of Fig 4.4.
-* :func:`implied_boundary_reward` -- ``z_B = N^{-1} (I - M) z_I`` (re-exported from :mod:`hlmdp.tasks`).
 """
 
 from hlmdp.subtasks.compare import betweenness, instability, orthogonality, state_weights
@@ -27,7 +26,6 @@ from hlmdp.subtasks.rank import (
     knee,
     spectrum_groups,
 )
-from hlmdp.tasks import implied_boundary_reward
 
 __all__ = [
     "SubtaskNMF",
@@ -35,7 +33,6 @@ __all__ = [
     "error_steps",
     "gavish_donoho_rank",
     "gavish_donoho_threshold",
-    "implied_boundary_reward",
     "instability",
     "kl_divergence",
     "knee",

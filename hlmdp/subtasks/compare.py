@@ -7,11 +7,10 @@ of ``D^T D``.
 
 from __future__ import annotations
 
-from typing import Any
-
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from hlmdp.lmdp import LMDP
 from hlmdp.subtasks.nmf import check_nonneg_matrix
@@ -20,7 +19,7 @@ from hlmdp.tasks import TaskBasis
 __all__ = ["betweenness", "instability", "orthogonality", "state_weights"]
 
 
-def state_weights(D: Any, Z: Any) -> np.ndarray:
+def state_weights(D: ArrayLike, Z: ArrayLike) -> np.ndarray:
     """Representation of each singleton task in the library ``D`` (Eqn 5.1): ``w_s = argmin ||D w - z_s||^2``.
 
     Args:
@@ -39,7 +38,7 @@ def state_weights(D: Any, Z: Any) -> np.ndarray:
     return np.linalg.lstsq(D, Z, rcond=None)[0].T
 
 
-def instability(lm: LMDP, D: Any, *, Z: Any = None) -> np.ndarray:
+def instability(lm: LMDP, D: ArrayLike, *, Z: ArrayLike | None = None) -> np.ndarray:
     """Instability of each state's representation in the library ``D`` (Eqn 5.2).
 
     ``g_s = sum_i p_is ||w_i - w_s||^2`` with ``w_s`` from :func:`state_weights` and, in the row
@@ -93,7 +92,7 @@ def betweenness(lm: LMDP, *, normalized: bool = True) -> np.ndarray:
     return np.array([b[i] for i in range(lm.n_interior)])
 
 
-def orthogonality(D: Any, *, normalise: bool = True) -> np.ndarray:
+def orthogonality(D: ArrayLike, *, normalise: bool = True) -> np.ndarray:
     """Diagonal dominance of ``D^T D`` (Fig 4.4): ``d_i = G_ii / sum_j G_ji`` with ``G = D^T D``.
 
     Args:

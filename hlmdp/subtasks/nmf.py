@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.decomposition import NMF, non_negative_factorization
 from sklearn.exceptions import ConvergenceWarning as SklearnConvergenceWarning
@@ -27,7 +28,7 @@ from hlmdp.tasks import TaskBasis
 __all__ = ["SubtaskNMF", "kl_divergence", "reweighted_basis", "warm_nmf_path"]
 
 
-def check_nonneg_matrix(X: Any, name: str) -> np.ndarray:
+def check_nonneg_matrix(X: ArrayLike | sp.spmatrix, name: str) -> np.ndarray:
     """A float64 copy of ``X`` after checking it is a real, finite, non-empty, non-negative 2-D matrix.
 
     The messages carry scikit-learn's phrases for these failures, so tools that read them recognise them.
@@ -223,12 +224,12 @@ class SubtaskNMF(TransformerMixin, BaseEstimator):
 
 
 def warm_nmf_path(
-    Z: Any,
-    ks: Any,
+    Z: ArrayLike,
+    ks: Sequence[int],
     *,
     independent: Sequence[SubtaskNMF] | None = None,
     max_halvings: int = 40,
-    **nmf_options: Any,
+    **nmf_options: object,
 ) -> list[SubtaskNMF]:
     """NMF fits at consecutive ranks, each warm-started from the fit before: a monotone error curve.
 
@@ -269,14 +270,7 @@ def warm_nmf_path(
             D, W = prev.D_, prev.W_
             start = _warm_start(Z, D, W, _clipped_kl(Z, D @ W), max_halvings)
             if start is None:
-                pad = SubtaskNMF(k, **nmf_options)
-                pad.D_, pad.W_ = (
-                    np.hstack([D, np.zeros((D.shape[0], 1))]),
-                    np.vstack([W, np.zeros((1, W.shape[1]))]),
-                )
-                pad.divergence_, pad.frobenius_err_, pad.n_iter_ = prev.divergence_, prev.frobenius_err_, 0
-                pad.reconstruction_err_ = prev.reconstruction_err_
-                path.append(pad)
+                path.append(_padded(prev, k, nmf_options))
                 continue
             fit = SubtaskNMF(k, **nmf_options).fit(Z, D0=start[0], W0=start[1])
             if independent is not None and independent[i].reconstruction_err_ < fit.reconstruction_err_:
@@ -313,7 +307,17 @@ def _warm_start(Z: np.ndarray, D: np.ndarray, W: np.ndarray, div: float, max_hal
     return None
 
 
-def kl_divergence(A: Any, B: Any) -> float:
+def _padded(prev: SubtaskNMF, k: int, nmf_options: dict) -> SubtaskNMF:
+    """The fit ``prev`` at rank ``k`` (one more): its factors padded with a zero component (same divergence)."""
+    D, W = prev.D_, prev.W_
+    pad = SubtaskNMF(k, **nmf_options)
+    pad.D_, pad.W_ = np.hstack([D, np.zeros((D.shape[0], 1))]), np.vstack([W, np.zeros((1, W.shape[1]))])
+    pad.divergence_, pad.frobenius_err_, pad.n_iter_ = prev.divergence_, prev.frobenius_err_, 0
+    pad.reconstruction_err_ = prev.reconstruction_err_
+    return pad
+
+
+def kl_divergence(A: ArrayLike, B: ArrayLike) -> float:
     """Generalised KL divergence ``sum a ln(a / b) - a + b`` (Eqn 3.11), with ``0 ln 0 = 0``."""
     A = np.asarray(A, dtype=np.float64)
     B = np.asarray(B, dtype=np.float64)
@@ -325,7 +329,7 @@ def kl_divergence(A: Any, B: Any) -> float:
     return float(np.sum(t - A + B))
 
 
-def reweighted_basis(Z: Any, weights: Any) -> np.ndarray:
+def reweighted_basis(Z: ArrayLike, weights: ArrayLike) -> np.ndarray:
     """``Z diag(w)``: the task basis for a distribution over tasks (Sec. 3.3).
 
     Args:

@@ -6,14 +6,13 @@ values of the task basis (Sec. 3.3).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["error_steps", "gavish_donoho_rank", "gavish_donoho_threshold", "knee", "spectrum_groups"]
 
 
-def error_steps(k: Any, err: Any) -> list[int]:
+def error_steps(k: ArrayLike, err: ArrayLike) -> list[int]:
     """Steps of a reconstruction-error curve: the ``k`` where adding the k-th subtask helps more than both
     the (k-1)-th and the (k+1)-th did, ranked by how much more.
 
@@ -43,7 +42,7 @@ def error_steps(k: Any, err: Any) -> list[int]:
     return [int(k[i + 1]) for i in idx]
 
 
-def knee(k: Any, err: Any) -> int:
+def knee(k: ArrayLike, err: ArrayLike) -> int:
     """Knee of a decreasing error curve: the point farthest below the chord from first to last point
     (Kneedle, on the curve rescaled to the unit square)."""
     k = np.asarray(k, dtype=np.float64)
@@ -60,7 +59,7 @@ def knee(k: Any, err: Any) -> int:
     return int(k[np.argmax((1 - x) - y)])
 
 
-def spectrum_groups(s: Any, *, rtol: float = 1e-6) -> list[int]:
+def spectrum_groups(s: ArrayLike, *, rtol: float = 1e-6) -> list[int]:
     """Sizes of groups of (numerically) equal singular values, in decreasing order of value.
 
     Consecutive sorted singular values belong to one group when ``s_i - s_{i+1} <= rtol * s_i``.
@@ -85,7 +84,7 @@ def _lambda_star(beta: float) -> float:
     return float(np.sqrt(2 * (beta + 1) + 8 * beta / (beta + 1 + np.sqrt(beta**2 + 14 * beta + 1))))
 
 
-def gavish_donoho_threshold(X: Any, sigma: float | None = None) -> float:
+def gavish_donoho_threshold(X: ArrayLike, sigma: float | None = None) -> float:
     """Optimal hard threshold for the singular values of ``X = X_0 + sigma Y`` (Gavish & Donoho 2014).
 
     * ``sigma=None`` (unknown noise): ``omega(beta) * median(s)``, ``omega = 2.858`` for a square matrix
@@ -112,7 +111,7 @@ def gavish_donoho_threshold(X: Any, sigma: float | None = None) -> float:
     return float(_lambda_star(beta) * np.sqrt(n) * sigma)
 
 
-def gavish_donoho_rank(X: Any, sigma: float | None = None) -> int:
+def gavish_donoho_rank(X: ArrayLike, sigma: float | None = None) -> int:
     """Number of singular values of ``X`` strictly above :func:`gavish_donoho_threshold`."""
     tau = gavish_donoho_threshold(X, sigma)  # validates X
     s = np.linalg.svd(np.asarray(X, dtype=np.float64), compute_uv=False)
