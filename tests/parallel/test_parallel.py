@@ -91,13 +91,15 @@ def test_sweep_resumes_after_kill(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     p = subprocess.Popen([sys.executable, str(script), str(out), str(calls)], env=env)
     deadline = time.time() + 60
-    while time.time() < deadline and len(list(out.glob("*.json"))) < 3:
+    while time.time() < deadline and len(list(out.glob("[!.]*.json"))) < 3:
         time.sleep(0.05)
     p.send_signal(signal.SIGKILL)
     p.wait()
-    finished = {f.stem for f in out.glob("*.json")}
+    # cell files only: a kill during a write can leave the hidden temporary file (.c2.<random>.json) of the
+    # cell being written, which was never renamed into place and does not count as finished
+    finished = {f.stem for f in out.glob("[!.]*.json")}
     assert 3 <= len(finished) < 8
-    for f in out.glob("*.json"):  # every result file is whole (temp files are renamed into place)
+    for f in out.glob("[!.]*.json"):  # every result file is whole (temp files are renamed into place)
         json.loads(f.read_text())
     before = len(list(calls.iterdir()))
     r = subprocess.run(
