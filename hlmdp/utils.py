@@ -5,15 +5,17 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import ctypes.util
+import errno
 import json
 import os
 import platform
+import stat
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -25,10 +27,16 @@ if TYPE_CHECKING:
 __all__ = [
     "as_generator",
     "atomic_path",
+    "available_memory",
     "check_count",
+    "check_environment",
+    "check_path",
+    "check_regular",
     "ensure_gl_backend",
     "file_mode",
+    "max_workers",
     "mujoco_threads",
+    "open_regular",
     "output_dir",
     "output_file",
     "progress",
@@ -115,40 +123,159 @@ def _umask() -> int:
     return mask
 
 
-def file_mode(path: str | os.PathLike) -> int:
-    """The permission bits a file written at ``path`` gets: those of the file it replaces, else
-    ``0o666`` less the user's umask (what ``open(path, "w")`` would give)."""
+NAME_MAX = 255  # bytes in one path component (Linux, macOS and Windows filesystems alike)
+PATH_MAX = 4096  # bytes in a whole path (Linux)
+
+_KINDS = (
+    (stat.S_ISLNK, "a symbolic link"),
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISREG, "an existing file"),
+)
+
+
+def _kind(mode: int) -> str:
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def check_path(path: str | os.PathLike, what: str = "path") -> Path:
+    """``path`` as a :class:`~pathlib.Path`, or ``ValueError`` naming ``what`` when it is empty, a component
+    is longer than :data:`NAME_MAX` bytes or the whole longer than :data:`PATH_MAX` (no filesystem takes it)."""
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if not text:
+        raise ValueError(f"{what} is empty; give a path ('.' for the current folder)")
+    if "\0" in text:
+        raise ValueError(f"{what} {text!r} contains a NUL character")
+    raw = os.fsencode(text)
+    if len(raw) > PATH_MAX:
+        raise ValueError(f"{what} is {len(raw)} bytes long; paths are limited to {PATH_MAX} bytes")
+    for part in Path(text).parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise ValueError(
+                f"{what} has a component of {len(os.fsencode(part))} bytes ({part[:40]}...); a file or folder "
+                f"name is limited to {NAME_MAX} bytes"
+            )
+    return Path(text)
+
+
+def check_regular(path: str | os.PathLike, what: str = "output file") -> Path:
+    """``path`` if nothing is there or a regular file is (never followed if a link); else ``ValueError``
+    naming it: hlmdp writes no file through a symbolic link, onto a device, a FIFO, a socket or a folder."""
+    p = check_path(path, what)
     try:
-        return os.stat(path).st_mode & 0o7777
+        mode = os.lstat(p).st_mode
+    except (
+        FileNotFoundError,
+        NotADirectoryError,
+    ):  # nothing there (a file in the way is its folder's problem)
+        return p
+    except OSError as err:
+        raise ValueError(f"cannot check {what} {str(p)!r}: {err.strerror or err}") from None
+    if not stat.S_ISREG(mode):
+        raise ValueError(
+            f"{what} {str(p)!r} is {_kind(mode)}, not a regular file; hlmdp does not write through it "
+            f"(remove it or choose another path)"
+        )
+    return p
+
+
+def file_mode(path: str | os.PathLike) -> int:
+    """The permission bits a file written at ``path`` gets: those of the regular file it replaces, else
+    ``0o666`` less the user's umask (what ``open(path, "w")`` gives; a link's target never counts)."""
+    try:
+        st = os.lstat(path)
     except OSError:
         return 0o666 & ~_umask()
+    return stat.S_IMODE(st.st_mode) if stat.S_ISREG(st.st_mode) else 0o666 & ~_umask()
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, what: str = "output file") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it over ``path`` (never a half file).
 
-    The file ends with the mode :func:`file_mode` gives (``mkstemp`` alone would leave it ``0600``).
+    ``path`` must be absent or a regular file (:func:`check_regular`, checked before and again just before
+    the rename, so a link, device or FIFO put there meanwhile is not replaced either). The file ends with the
+    mode :func:`file_mode` gives (``mkstemp`` alone would leave it ``0600``). An ``OSError`` while writing
+    (a full disk) names ``path``; the temporary file is removed whatever happens (also on Ctrl-C).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    path = check_regular(path, what)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{path.stem[: NAME_MAX - 20]}.", suffix=path.suffix, dir=path.parent
+        )
+    except OSError as err:
+        raise OSError(err.errno, f"cannot write {what} {str(path)!r}: {err.strerror or err}") from None
     os.close(fd)
     tmp = Path(tmp)
     try:
-        yield tmp
-        os.chmod(tmp, file_mode(path))
-        os.replace(tmp, path)
+        try:
+            yield tmp
+            check_regular(path, what)
+            os.chmod(tmp, file_mode(path))
+            os.replace(tmp, path)
+        except OSError as err:
+            raise OSError(err.errno, f"cannot write {what} {str(path)!r}: {err.strerror or err}") from None
     finally:
         if tmp.exists():
             tmp.unlink()
 
 
+def open_regular(path: str | os.PathLike, mode: str = "a+", *, what: str = "file") -> IO:
+    """Open ``path`` as a regular file and nothing else: a symbolic link is not followed, and a device, FIFO,
+    socket or folder there raises ``ValueError`` naming it (a FIFO is never waited on). For files hlmdp
+    rewrites in place, such as lock files: open with ``"a+"`` (created ``0o666`` less the umask if absent),
+    then ``truncate`` without touching anything outside the file. ``mode`` is one of ``r``, ``r+``, ``a``,
+    ``a+``, ``w``, ``w+``, each optionally with ``b``.
+    """
+    base = mode.replace("b", "")
+    flags = {
+        "r": os.O_RDONLY,
+        "r+": os.O_RDWR,
+        "a": os.O_WRONLY | os.O_CREAT | os.O_APPEND,
+        "a+": os.O_RDWR | os.O_CREAT | os.O_APPEND,
+        "w": os.O_WRONLY | os.O_CREAT,
+        "w+": os.O_RDWR | os.O_CREAT,
+    }
+    if base not in flags or mode.count("b") > 1:
+        raise ValueError(f"mode must be one of {', '.join(flags)} (optionally with 'b'), got {mode!r}")
+    p = check_path(path, what)
+    nofollow = getattr(os, "O_NOFOLLOW", 0)
+    try:
+        fd = os.open(p, flags[base] | nofollow | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0), 0o666)
+    except OSError as err:
+        if os.path.islink(p):
+            raise ValueError(
+                f"{what} {str(p)!r} is a symbolic link; hlmdp does not follow it (remove it)"
+            ) from None
+        if err.errno in (errno.ENXIO, errno.EISDIR):  # a FIFO without a reader, a folder
+            check_regular(p, what)
+        raise OSError(err.errno, f"cannot open {what} {str(p)!r}: {err.strerror or err}") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise ValueError(
+            f"{what} {str(p)!r} is {_kind(st.st_mode)}, not a regular file; hlmdp does not use it"
+        )
+    os.set_blocking(fd, True)
+    if base.startswith("w"):
+        os.ftruncate(fd, 0)
+    return os.fdopen(fd, mode.replace("w", "r+") if base.startswith("w") else mode)
+
+
 def output_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
-    """Create (if needed) and return the folder ``path``; ``ValueError`` if it is a file or not writable."""
-    p = Path(path)
+    """Create (if needed) and return the folder ``path``; ``ValueError`` if it is empty, too long, something
+    other than a folder (a link to a folder is a folder), or not writable."""
+    p = check_path(path, what)
     if p.exists() and not p.is_dir():
-        raise ValueError(f"{what} {str(p)!r} is an existing file, not a folder; choose another path")
+        raise ValueError(
+            f"{what} {str(p)!r} is {_kind(os.stat(p).st_mode)}, not a folder; choose another path"
+        )
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -163,10 +290,11 @@ def output_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
 
 
 def output_file(path: str | os.PathLike, what: str = "output file") -> Path:
-    """Check that the file ``path`` can be written (its folder is created); ``ValueError`` if not."""
-    p = Path(path)
-    if p.is_dir():
-        raise ValueError(f"{what} {str(p)!r} is a folder; give a file path")
+    """Check that the file ``path`` can be written (its folder is created): absent or a regular file
+    (:func:`check_regular`) in a writable folder; ``ValueError`` naming it if not."""
+    if check_path(path, what).is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder; give a file path")
+    p = check_regular(path, what)
     output_dir(p.parent, what=f"folder of the {what}")
     if p.exists() and not os.access(p, os.W_OK):
         raise ValueError(f"{what} {str(p)!r} is not writable; choose another path")
@@ -250,16 +378,121 @@ def ensure_gl_backend() -> str:
     return os.environ["MUJOCO_GL"]
 
 
+def available_memory() -> int | None:
+    """Bytes of memory this machine can give a new run (Linux ``MemAvailable``, else free physical pages),
+    or None where the OS does not say."""
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def max_workers() -> int:
+    """The most threads or worker processes hlmdp starts on this machine: 4 per CPU, at least 32."""
+    return max(32, 4 * (os.cpu_count() or 1))
+
+
 def mujoco_threads(default: int = 2) -> int:
     """Threads for MuJoCo rollout pools: ``$HLMDP_THREADS`` (set to 1 in parallel workers), else
-    ``min(default, cpu_count)``."""
+    ``min(default, cpu_count)``. ``ValueError`` unless ``$HLMDP_THREADS`` is an integer in
+    ``1..``:func:`max_workers`."""
     env = os.environ.get("HLMDP_THREADS")
     if env:
-        try:
-            n = int(env)
-        except ValueError:
-            raise ValueError(f"HLMDP_THREADS must be a positive integer, got {env!r}") from None
-        if n < 1:
-            raise ValueError(f"HLMDP_THREADS must be a positive integer, got {env!r}")
-        return n
+        return _threads(env)
     return max(1, min(default, os.cpu_count() or 1))
+
+
+def _threads(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"HLMDP_THREADS must be a positive integer, got {text!r}")
+    if n > max_workers():
+        raise ValueError(
+            f"HLMDP_THREADS={text} is more than this machine runs: at most {max_workers()} threads "
+            f"(4 per CPU, at least 32)"
+        )
+    return n
+
+
+def _seconds(text: str) -> float:  # HLMDP_LOCK_TIMEOUT: seconds >= 0 (inf: wait for ever)
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:  # also NaN
+        raise ValueError(f"HLMDP_LOCK_TIMEOUT must be a number of seconds >= 0, got {text!r}")
+    return value
+
+
+def _folder(name: str, text: str, what: str, *, exists: bool) -> Path:
+    p = check_path(Path(text).expanduser(), name)
+    if p.exists() and not p.is_dir():
+        mode = os.stat(p).st_mode
+        kind = "a file" if stat.S_ISREG(mode) else _kind(mode)
+        raise ValueError(f"the {what} {str(p)!r} ({name}) is {kind}; set {name} to a folder")
+    if exists and not p.is_dir():
+        raise ValueError(f"the {what} {str(p)!r} ({name}) does not exist; set {name} to a folder")
+    return p
+
+
+def _quiet_flag(text: str) -> str:
+    if text not in ("", "0", "1"):
+        raise ValueError(f"HLMDP_QUIET must be 1 (quiet) or 0, got {text!r}")
+    return text
+
+
+# MUJOCO_GL values both MuJoCo and dm_control accept (the backend of their renderers, or none).
+MUJOCO_GL_VALUES = (
+    "osmesa",
+    "egl",
+    "glfw",
+    "on",
+    "enable",
+    "enabled",
+    "true",
+    "1",
+    "",
+    "off",
+    "disable",
+    "disabled",
+    "false",
+    "0",
+)
+
+
+def _gl(text: str) -> str:
+    if text not in MUJOCO_GL_VALUES:
+        raise ValueError(
+            f"MUJOCO_GL must be osmesa, egl or glfw (or off to disable rendering), got {text!r}; unset it to let "
+            f"hlmdp choose"
+        )
+    return text
+
+
+# Every environment variable hlmdp reads, with the check of its value.
+ENVIRONMENT = {
+    "HLMDP_CACHE": lambda v: _folder("HLMDP_CACHE", v, "graph cache folder", exists=False),
+    "HLMDP_EXPERIMENTS": lambda v: _folder("HLMDP_EXPERIMENTS", v, "experiments folder", exists=True),
+    "HLMDP_LOCK_TIMEOUT": _seconds,
+    "HLMDP_QUIET": _quiet_flag,
+    "HLMDP_THREADS": _threads,
+    "MUJOCO_GL": _gl,
+}
+
+
+def check_environment(environ: Mapping[str, str] | None = None) -> list[str]:
+    """Check every ``HLMDP_*`` variable and ``MUJOCO_GL`` (:data:`ENVIRONMENT`) before any work: the first bad
+    value raises ``ValueError`` naming it, the value and what is allowed. Returns the names of unknown
+    ``HLMDP_*`` variables (a typo such as ``HLMDP_THREAD``), which hlmdp ignores."""
+    env = os.environ if environ is None else environ
+    for name, check in ENVIRONMENT.items():
+        if name in env and (env[name] or name in ("MUJOCO_GL", "HLMDP_QUIET")):
+            check(env[name])
+    return sorted(k for k in env if k.startswith("HLMDP_") and k not in ENVIRONMENT)
