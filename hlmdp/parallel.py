@@ -29,6 +29,8 @@ import argparse
 import hashlib
 import json
 import os
+import pickle
+import signal
 import sys
 import warnings
 from collections.abc import Callable, Iterable, Mapping
@@ -37,12 +39,29 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
-from hlmdp.utils import progress, quiet_default, quiet_progress, to_jsonable, write_json
+from hlmdp.utils import max_workers, progress, quiet_default, quiet_progress, to_jsonable, write_json
 
-__all__ = ["BACKENDS", "Backend", "CellWarning", "add_backend_arguments", "init_ray", "map", "sweep"]
+__all__ = [
+    "BACKENDS",
+    "Backend",
+    "CellWarning",
+    "add_backend_arguments",
+    "init_ray",
+    "map",
+    "sweep",
+]
 
 BACKENDS = ("serial", "process", "ray", "dask")
+DASK_CONNECT_TIMEOUT = 10.0  # seconds to reach a dask scheduler at an address before giving up
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "HLMDP_THREADS")
+
+
+def _process_worker() -> None:
+    """Process-pool initialiser: one thread each (:func:`_pin_threads`); Ctrl-C is left to the parent, which
+    ends the pool (a worker interrupted mid-task would print its own traceback), and SIGTERM ends a worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler, inherited by fork
+    _pin_threads()
 
 
 def _pin_threads() -> None:
@@ -65,9 +84,14 @@ class Backend:
 
     Attributes:
         kind: one of :data:`BACKENDS`.
-        workers: worker count (None: all cores for ``process``; the cluster's for ray/dask).
+        workers: worker processes on this machine: the ``process`` pool or a local ray/dask cluster (None:
+            one per core), at most :func:`hlmdp.utils.max_workers`. Not for ``serial`` (it runs in this process)
+            nor beside an ``address`` (a running cluster brings its own workers).
         address: ray/dask cluster address (``"ray://host:10001"``, ``"tcp://host:8786"``); None starts a
-            local cluster. Only meaningful for ray and dask.
+            local cluster. Only for ray and dask.
+
+    A setting that would do nothing (``workers`` on ``serial``, an ``address`` on ``process``) is refused
+    rather than ignored.
     """
 
     kind: str = "serial"
@@ -80,8 +104,26 @@ class Backend:
         w = self.workers
         if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
             raise ValueError(f"workers must be a positive int or None, got {w!r}")
-        if self.address is not None and not isinstance(self.address, str):
-            raise TypeError(f"address must be a str or None, got {type(self.address).__name__}")
+        if self.address is not None and (not isinstance(self.address, str) or not self.address.strip()):
+            raise TypeError(f"address must be a non-empty str or None, got {self.address!r}")
+        if self.kind == "serial" and (w is not None or self.address is not None):
+            what = "workers" if w is not None else "address"
+            raise ValueError(
+                f"{what} does nothing on the serial backend (it runs in this process); choose backend "
+                f"'process', 'ray' or 'dask', or drop {what}"
+            )
+        if self.kind == "process" and self.address is not None:
+            raise ValueError("address is for ray and dask clusters; the process backend runs on this machine")
+        if w is not None and self.address is not None:
+            raise ValueError(
+                f"workers sets the size of a local {self.kind} cluster; the cluster at {self.address} brings its "
+                f"own workers: drop workers"
+            )
+        if w is not None and w > max_workers():
+            raise ValueError(
+                f"workers={w} is more than this machine runs: at most {max_workers()} worker processes on "
+                f"its {os.cpu_count() or 1} CPUs"
+            )
 
     @classmethod
     def of(cls, backend: Backend | str) -> Backend:
@@ -151,11 +193,7 @@ def map(
             for i, x in enumerate(items):
                 done(i, fn(x))
         elif backend.kind == "process":
-            workers = backend.workers or os.cpu_count()
-            with ProcessPoolExecutor(max_workers=workers, initializer=_pin_threads) as ex:
-                futs = {ex.submit(_call, fn, quiet, x): i for i, x in enumerate(items)}
-                for f in as_completed(futs):
-                    done(futs[f], f.result())
+            _map_process(fn, items, backend, quiet, done)
         elif backend.kind == "ray":
             _map_ray(fn, items, backend, quiet, done)
         else:
@@ -163,6 +201,33 @@ def map(
     finally:
         bar.close()
     return out
+
+
+def _map_process(fn, items, backend: Backend, quiet: bool, done) -> None:
+    """The process pool. On any exception in the parent (a worker's error, Ctrl-C, SIGTERM) the pool's
+    processes are ended at once rather than left to finish their tasks."""
+    try:
+        pickle.dumps(fn)
+    except (pickle.PicklingError, AttributeError, TypeError) as err:
+        name = getattr(fn, "__qualname__", type(fn).__name__)
+        raise TypeError(
+            f"{name} cannot be sent to a worker process ({err}); the process backend needs a module-level "
+            f"function (no lambda or local function), or use backend 'serial'"
+        ) from None
+    ex = ProcessPoolExecutor(max_workers=backend.workers or os.cpu_count(), initializer=_process_worker)
+    try:
+        futs = {ex.submit(_call, fn, quiet, x): i for i, x in enumerate(items)}
+        for f in as_completed(futs):
+            done(futs[f], f.result())
+    except BaseException:
+        procs = list((getattr(ex, "_processes", None) or {}).values())  # the pool keeps no public handle
+        ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(timeout=5)
+        raise
+    ex.shutdown(wait=True)
 
 
 def _call(fn: Callable[[T], R], quiet: bool, x: T) -> R:
@@ -194,7 +259,12 @@ def init_ray(backend: Backend | str = "ray") -> bool:
     else:  # a local cluster on loopback; its workers see the driver's import path
         kw = {"num_cpus": backend.workers or os.cpu_count(), "_node_ip_address": "127.0.0.1"}
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-    ray.init(include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": env}, **kw)
+    try:
+        ray.init(include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": env}, **kw)
+    except (ConnectionError, TimeoutError, RuntimeError, OSError) as err:
+        if not backend.address:
+            raise
+        raise ConnectionError(f"cannot connect to the ray cluster at {backend.address}: {err}") from None
     return True
 
 
@@ -222,7 +292,10 @@ def _map_dask(fn, items, backend: Backend, quiet: bool, done) -> None:
         raise ImportError("the dask backend needs dask.distributed: pip install 'hlmdp[dask]'") from err
     cluster = None
     if backend.address:
-        client = Client(backend.address)
+        try:
+            client = Client(backend.address, timeout=DASK_CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise ConnectionError(f"cannot connect to the dask cluster at {backend.address}: {err}") from None
     else:
         cluster = LocalCluster(
             n_workers=backend.workers or os.cpu_count(),
@@ -263,10 +336,10 @@ def _finished(path: Path, name: str, config: dict) -> object:
     else:
         if not isinstance(stored, dict) or not {"cell", "config", "result", "digest"} <= set(stored):
             why = "not a cell file (needs cell, config, result and digest)"
+        elif stored["cell"] != name:  # e.g. another seed's file copied over this one
+            why = f"cell {stored['cell']!r}, not {name!r}"
         elif stored["config"] != _roundtrip(config):
             return None  # the cell's settings changed: run it again
-        elif stored["cell"] != name:
-            why = f"cell {stored['cell']!r}, not {name!r}"
         elif stored["digest"] != _digest(stored["result"]):
             why = "edited or replaced (its result does not match its digest)"
         else:

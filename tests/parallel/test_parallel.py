@@ -144,8 +144,10 @@ def test_backend_flags_parse_into_one_backend():
     p = argparse.ArgumentParser()
     parallel.add_backend_arguments(p, what="the work")
     assert parallel.Backend.from_args(p.parse_args([])) == parallel.Backend()
-    args = p.parse_args(["--backend", "dask", "--workers", "3", "--address", "tcp://h:1"])
-    assert parallel.Backend.from_args(args) == parallel.Backend("dask", 3, "tcp://h:1")
+    args = p.parse_args(["--backend", "dask", "--address", "tcp://h:1"])
+    assert parallel.Backend.from_args(args) == parallel.Backend("dask", None, "tcp://h:1")
+    args = p.parse_args(["--backend", "process", "--workers", "3"])
+    assert parallel.Backend.from_args(args) == parallel.Backend("process", 3)
     assert parallel.Backend.from_args(argparse.Namespace()) == parallel.Backend()
 
 
@@ -178,3 +180,28 @@ def test_the_experiment_command_declares_the_shared_backend_flags():
             mine.type,
             mine.help,
         )
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"kind": "serial", "workers": 2}, "workers does nothing on the serial backend"),
+        ({"kind": "serial", "address": "tcp://h:1"}, "address does nothing on the serial backend"),
+        ({"kind": "process", "address": "tcp://h:1"}, "address is for ray and dask clusters"),
+        (
+            {"kind": "dask", "workers": 3, "address": "tcp://h:1"},
+            "the cluster at tcp://h:1 brings its own workers",
+        ),
+        ({"kind": "process", "workers": 100_000}, "workers=100000 is more than this machine runs"),
+        ({"kind": "ray", "address": ""}, "address must be a non-empty str"),
+    ],
+)
+def test_backend_settings_that_do_nothing_are_refused(kw, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        Backend(**kw)
+
+
+def test_a_lambda_on_the_process_backend_is_a_clear_error():
+    with pytest.raises(TypeError, match=r"cannot be sent to a worker process.*module-level function"):
+        parallel.map(lambda x: x, [1, 2], backend=Backend("process", workers=2))
+    assert parallel.map(lambda x: -x, [1, 2]) == [-1, -2]  # fine in this process

@@ -54,3 +54,16 @@ def test_a_replaced_seed_cell_is_recomputed_before_combine(tmp_path):
     cell.write_text(json.dumps({**stored, "result": {"y": 0}}))  # other valid JSON: combine would KeyError
     with pytest.warns(CellWarning, match="seed1.json is edited or replaced"):
         assert run_experiment(exp, tmp_path)["results"] == {"total": 3}
+
+
+def test_another_seeds_valid_file_copied_over_a_seed_cell_warns(tmp_path):
+    exp = Experiment(
+        id="toy", title="toy", config={"seeds": 2},
+        run_seed=lambda config, seed: {"x": seed + 1},
+        combine=lambda config, per: {"total": sum(p["x"] for p in per)},
+    )  # fmt: skip
+    run_experiment(exp, tmp_path)
+    (seed0,) = (tmp_path / ".cells").rglob("seed0.json")
+    seed0.write_text((seed0.parent / "seed1.json").read_text())  # a finished cell, but of seed 1
+    with pytest.warns(CellWarning, match="seed0.json is cell 'seed1', not 'seed0'"):
+        assert run_experiment(exp, tmp_path)["results"] == {"total": 3}
