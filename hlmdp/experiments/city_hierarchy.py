@@ -13,14 +13,14 @@ than the shallow hierarchy with the same base library?
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from hlmdp.agents.online import expected_episode_steps
 from hlmdp.domains import city
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import pyplot
+from hlmdp.experiment import Config, Count, Experiment, Index, NonEmpty
+from hlmdp.experiments.common import learner_bytes, nmf_bytes, pyplot
 from hlmdp.experiments.fig6_4_continue import compare, layer_name, plot_agents, prefix_hierarchies
 
 
@@ -29,12 +29,12 @@ class CityHierarchyConfig(Config):
     """Room-goal tasks ``rooms``, ``epochs`` episodes of at most ``max_steps`` steps under ``nongoal``; flat and
     the layer sizes in ``hierarchies``, each under every mode in ``highers``."""
 
-    rooms: tuple[int, ...] = (0, 59, 22, 37)
-    epochs: int = 100
-    max_steps: int = 1000
+    rooms: Annotated[tuple[Index, ...], NonEmpty] = (0, 59, 22, 37)
+    epochs: Count = 100
+    max_steps: Count = 1000
     nongoal: Literal["terminate", "continue"] = "continue"
-    hierarchies: tuple[tuple[int, ...], ...] = ((60,), (60, 15), (60, 15, 3))
-    highers: tuple[Literal["exact", "learned"], ...] = ("exact", "learned")
+    hierarchies: Annotated[tuple[tuple[Count, ...], ...], NonEmpty] = ((60,), (60, 15), (60, 15, 3))
+    highers: Annotated[tuple[Literal["exact", "learned"], ...], NonEmpty] = ("exact", "learned")
 
 
 def run(config: CityHierarchyConfig, seeds):
@@ -66,7 +66,15 @@ def plot(record):
 
 FULL = CityHierarchyConfig(seeds=10)
 
+
+def peak_bytes(config: CityHierarchyConfig, n_seeds: int) -> float:
+    """Estimated peak bytes: one batched run per seed for every agent on the city, and each layer's NMF."""
+    agents = 1 + len(config.hierarchies) * len(config.highers)
+    return learner_bytes(n_seeds, 1920, agents * len(config.rooms) * config.epochs) + nmf_bytes(960, 960, 960)
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="city_hierarchy",
     title="City (960 states), continuing episodes: flat vs [60] vs [60, 15] vs [60, 15, 3], exact vs learned",
     thesis="Fig 6.2 / 6.3 / Sec. 6.5 (protocol departure: non-goal exits do not end the episode)",

@@ -17,6 +17,8 @@ __all__ = [
     "SMOOTH_K",
     "corner_goals",
     "fit_nmf",
+    "learner_bytes",
+    "nmf_bytes",
     "on_grid",
     "plot_curve",
     "pyplot",
@@ -50,6 +52,19 @@ def fit_nmf(Z: np.ndarray, k: int, max_iter: int, **options) -> st.SubtaskNMF:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         return st.SubtaskNMF(int(k), max_iter=max_iter, **options).fit(Z)
+
+
+def learner_bytes(runs: int, n_states: int, steps: int = 0, arrays: int = 32) -> float:
+    """Order-of-magnitude peak memory of batched learners (for :attr:`hlmdp.experiment.Experiment.peak_bytes`):
+    ``arrays`` float64 ``(runs, n_states)`` arrays (estimates, successor tables, blends) and ``(runs, steps)``
+    learning curves of steps and success."""
+    return 8.0 * runs * (arrays * n_states + 2 * steps)
+
+
+def nmf_bytes(n_rows: int, n_cols: int, k: int) -> float:
+    """Order-of-magnitude peak memory of an NMF of an ``(n_rows, n_cols)`` basis with ``k`` subtasks
+    (Eqn 3.9-3.11): the basis, its factors and their updates."""
+    return 8.0 * 6 * (n_rows * n_cols + k * (n_rows + n_cols))
 
 
 def update_label(sampling: str, weighted: bool) -> str:

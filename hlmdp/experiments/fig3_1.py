@@ -20,12 +20,13 @@ goal to heading to the right one, i.e. the first cell between the goals with vel
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Annotated
 
 import numpy as np
 import scipy.sparse as sp
 
 from hlmdp.domains import THESIS_DRIFT, corridor
-from hlmdp.experiment import Config, Experiment, SettingsError
+from hlmdp.experiment import Config, Experiment, Index, NonEmpty, NonNegative, Range, SettingsError
 from hlmdp.experiments.common import pyplot
 from hlmdp.tasks import TaskBasis
 
@@ -34,9 +35,15 @@ from hlmdp.tasks import TaskBasis
 class Fig31Config(Config):
     """Corridor length ``n``, the two goal cells ``goals`` (0-based interior) and the blends ``weights``."""
 
-    n: int = 30
-    goals: tuple[int, int] = (7, 22)
-    weights: tuple[tuple[float, float], ...] = ((1.0, 1.0), (1.0, 0.5), (1.0, 0.2), (0.5, 1.0), (0.2, 1.0))
+    n: Annotated[int, Range(2)] = 30
+    goals: tuple[Index, Index] = (7, 22)
+    weights: Annotated[tuple[tuple[NonNegative, NonNegative], ...], NonEmpty] = (
+        (1.0, 1.0),
+        (1.0, 0.5),
+        (1.0, 0.2),
+        (0.5, 1.0),
+        (0.2, 1.0),
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -117,7 +124,14 @@ def plot(record: dict):
 
 FULL = Fig31Config()
 
+
+def peak_bytes(config: Fig31Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the ``n x n`` grid: a few dozen arrays over its ``2 n^2`` states."""
+    return 8.0 * 64 * 2 * config.n**2
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig3_1",
     title="Corridor compositions: concurrent OR, weighted blends, drift",
     thesis="Fig 3.1",

@@ -29,14 +29,14 @@ same step limit and non-goal rule) and ``init_error``.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from hlmdp.agents import offline_mlmdp
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import corner_goals, plot_curve, pyplot, seed_rng, update_label
+from hlmdp.experiment import Config, Count, Experiment, NonEmpty, NonNegative, Rate
+from hlmdp.experiments.common import corner_goals, learner_bytes, plot_curve, pyplot, seed_rng, update_label
 from hlmdp.solvers import hitting_times
 from hlmdp.tasks import TaskBasis
 
@@ -50,15 +50,15 @@ class Fig33Config(Config):
     ``max_steps`` steps per task; z-learning ``sampling``, ``weighted`` update, ``literal`` also runs the
     unweighted update; learning rate ``alpha0`` with ``decay`` (Eqn A.5)."""
 
-    runs: int = 100
-    tasks: tuple[Corner, ...] = ("TL", "BR", "BL", "TR")
-    epochs: int = 500
-    max_steps: int = 100
+    runs: Count = 100
+    tasks: Annotated[tuple[Corner, ...], NonEmpty] = ("TL", "BR", "BL", "TR")
+    epochs: Count = 500
+    max_steps: Count = 100
     sampling: Literal["controlled", "passive"] = "controlled"
     weighted: bool = True
     literal: bool = True
-    alpha0: float = 1.0
-    decay: float = 0.05
+    alpha0: Rate = 1.0
+    decay: NonNegative = 0.05
 
 
 def random_walk_steps(lm, q_B: np.ndarray, max_steps: int) -> float:
@@ -206,7 +206,17 @@ def plot(record: dict):
 
 FULL = Fig33Config()
 
+
+def peak_bytes(config: Fig33Config, n_seeds: int) -> float:
+    """Estimated peak bytes: ``runs`` batched learners per seed and their curves, twice (weighted and literal)."""
+    return (
+        2 * learner_bytes(config.runs, 208, len(config.tasks) * config.epochs)
+        + n_seeds * 64.0 * len(config.tasks) * config.epochs
+    )
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig3_3",
     title="Offline multitask LMDP: exact composition vs roll-over vs reset (four rooms)",
     thesis="Fig 3.3 / A.3",

@@ -43,8 +43,8 @@ import numpy as np
 
 from hlmdp.agents import ZLearning
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import pyplot, seed_rng
+from hlmdp.experiment import Config, Count, Experiment, NonNegative, Rate
+from hlmdp.experiments.common import learner_bytes, pyplot, seed_rng
 from hlmdp.utils import smooth
 
 
@@ -55,14 +55,14 @@ class Fig34Config(Config):
     ``smooth_k`` the window of the plotted curve (Eqn A.6); ``boundary_prior`` the boundary part of ``z0``."""
 
     task: Literal["TL", "TR", "BL", "BR"] = "TL"
-    runs: int = 10_000
-    epochs: int = 50
-    max_steps: int = 1000
+    runs: Count = 10_000
+    epochs: Count = 50
+    max_steps: Count = 1000
     sampling: Literal["controlled", "passive"] = "controlled"
     weighted: bool = True
-    alpha0: float = 1.0
-    decay: float = 0.05
-    smooth_k: int = 200
+    alpha0: Rate = 1.0
+    decay: NonNegative = 0.05
+    smooth_k: Count = 200
     boundary_prior: Literal["interpolated", "known"] = "known"
 
 
@@ -147,7 +147,14 @@ def plot(record: dict):
 
 FULL = Fig34Config()
 
+
+def peak_bytes(config: Fig34Config, n_seeds: int) -> float:
+    """Estimated peak bytes: ``runs`` batched learners and their curves."""
+    return 2 * learner_bytes(config.runs, 208, config.epochs) + n_seeds * 64.0 * config.epochs
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig3_4",
     title="Mean steps to goal rise linearly with the initialisation error of z-learning",
     thesis="Fig 3.4 (Sec. 3.3, appendix A.4)",

@@ -21,13 +21,14 @@ should move it).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
 from hlmdp import subtasks as st
 from hlmdp.domains import four_rooms, four_rooms_layout, grid_passive
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import fit_nmf, pyplot, show
+from hlmdp.experiment import Config, Count, Experiment, NonEmpty, Positive
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show
 from hlmdp.lmdp import with_shadow_boundaries
 from hlmdp.tasks import TaskBasis
 
@@ -38,9 +39,9 @@ RIGHT_DRIFT = (1 / 5, 1 / 5, 1 / 15, 6 / 15, 2 / 15)  # up, down, left, right, s
 class Fig35Config(Config):
     """Subtask counts ``ks``, the weight ``left_weight`` of left-half goals and the NMF's ``max_iter``."""
 
-    ks: tuple[int, ...] = (2, 4)
-    left_weight: float = 10.0
-    max_iter: int = 100
+    ks: Annotated[tuple[Count, ...], NonEmpty] = (2, 4)
+    left_weight: Positive = 10.0
+    max_iter: Count = 100
 
 
 def right_drift_rooms():
@@ -100,7 +101,13 @@ def plot(record: dict):
     return fig
 
 
+def peak_bytes(config: Fig35Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the NMF fits."""
+    return nmf_bytes(104, 104, max(config.ks))
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig3_5",
     title="NMF subtasks (k=2,4): uniform, right drift, left-biased task distribution",
     thesis="Fig 3.5",

@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from typing import Annotated
 
 import numpy as np
 
 from hlmdp import subtasks as st
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import fit_nmf, pyplot
+from hlmdp.experiment import Config, Count, Experiment, Index, NonEmpty, Positive, Range
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot
 from hlmdp.tasks import TaskBasis
 from hlmdp.utils import progress
 
@@ -39,13 +40,15 @@ class Fig36Config(Config):
     """The curve over ``k_min..k_max`` with the NMF's ``max_iter``; ``cluster_rtol`` the gaps that split the
     spectrum; the refit check up to ``check_k_max`` (below 3: none) with ``check_max_iter`` and ``check_tol``."""
 
-    k_min: int = 1
-    k_max: int = 104
-    max_iter: int = 100
-    cluster_rtol: tuple[float, ...] = (0.05, 0.1, 0.15)
-    check_k_max: int = 24
-    check_max_iter: int = 1000
-    check_tol: float = 1e-6
+    k_min: Count = 1
+    k_max: Count = 104
+    max_iter: Count = 100
+    cluster_rtol: Annotated[
+        tuple[Annotated[float, Range(0, 1, lo_open=True, hi_open=True)], ...], NonEmpty
+    ] = (0.05, 0.1, 0.15)
+    check_k_max: Index = 24
+    check_max_iter: Count = 1000
+    check_tol: Positive = 1e-6
 
 
 def _record(ks, fits) -> dict:
@@ -156,7 +159,14 @@ def plot(record: dict):
 
 FULL = Fig36Config()
 
+
+def peak_bytes(config: Fig36Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the NMF fits up to ``k_max``."""
+    return 2 * nmf_bytes(104, 104, max(config.k_max, config.check_k_max))
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig3_6",
     title="Reconstruction error of the four-rooms task basis vs number of subtasks",
     thesis="Fig 3.6",

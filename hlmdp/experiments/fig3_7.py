@@ -22,14 +22,23 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from hlmdp.agents import offline_mlmdp
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import corner_goals, fit_nmf, plot_curve, pyplot, seed_rng, update_label
+from hlmdp.experiment import Config, Count, Experiment, NonEmpty
+from hlmdp.experiments.common import (
+    corner_goals,
+    fit_nmf,
+    learner_bytes,
+    nmf_bytes,
+    plot_curve,
+    pyplot,
+    seed_rng,
+    update_label,
+)
 from hlmdp.tasks import TaskBasis
 
 
@@ -39,14 +48,14 @@ class Fig37Config(Config):
     steps per task, for NMF libraries of each size in ``ks`` (``max_iter`` updates); ``compose_method`` of
     Alg. 1 line 3 and the ``weighted`` z-learning update."""
 
-    runs: int = 100
-    ks: tuple[int, ...] = (1, 2, 4, 8, 12, 24, 52, 104)
-    tasks: tuple[Literal["TL", "TR", "BL", "BR"], ...] = ("TL", "BR", "BL", "TR")
-    epochs: int = 150
-    max_steps: int = 100
+    runs: Count = 100
+    ks: Annotated[tuple[Count, ...], NonEmpty] = (1, 2, 4, 8, 12, 24, 52, 104)
+    tasks: Annotated[tuple[Literal["TL", "TR", "BL", "BR"], ...], NonEmpty] = ("TL", "BR", "BL", "TR")
+    epochs: Count = 150
+    max_steps: Count = 100
     compose_method: Literal["lstsq", "lambda", "nnls"] = "lstsq"
     weighted: bool = True
-    max_iter: int = 100
+    max_iter: Count = 100
 
 
 def run(config: Fig37Config, seeds: list[int]) -> dict:
@@ -131,7 +140,16 @@ def plot(record: dict):
 
 FULL = Fig37Config()
 
+
+def peak_bytes(config: Fig37Config, n_seeds: int) -> float:
+    """Estimated peak bytes: ``runs`` batched learners, their curves and the libraries' NMF fits."""
+    return learner_bytes(config.runs, 208, len(config.tasks) * config.epochs * len(config.ks)) + nmf_bytes(
+        104, 104, max(config.ks)
+    )
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig3_7",
     title="Offline multitasking with NMF task libraries of size k",
     thesis="Fig 3.7",

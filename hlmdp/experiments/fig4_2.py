@@ -11,15 +11,32 @@ mean), ``first30`` (mean over the first 30 epochs of each task), ``curve`` (mean
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 
 from hlmdp.agents import ZLearning, run_sequence
 from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment, SettingsError, settings_dict
-from hlmdp.experiments.common import corner_goals, plot_curve, pyplot, step_summary, task_boundaries
+from hlmdp.experiment import (
+    Config,
+    Count,
+    Experiment,
+    NonEmpty,
+    Positive,
+    Range,
+    SettingsError,
+    settings_dict,
+)
+from hlmdp.experiments.common import (
+    corner_goals,
+    learner_bytes,
+    nmf_bytes,
+    plot_curve,
+    pyplot,
+    step_summary,
+    task_boundaries,
+)
 from hlmdp.hierarchy import Hierarchy
 
 ROOM_OF_CORNER = {"TL": 0, "TR": 1, "BL": 2, "BR": 3}  # four_rooms meta["rooms"] labels
@@ -35,18 +52,18 @@ class Fig42Config(Config):
     ``weightings``, with the online options ``prior``, ``fit``, ``read``, ``consult`` (Alg. 2) and the
     hierarchy's ``alpha``."""
 
-    tasks: tuple[Literal["TL", "TR", "BL", "BR"], ...] = ("TL", "BR", "BL", "TR")
-    epochs: int = 150
-    max_steps: int = 100
+    tasks: Annotated[tuple[Literal["TL", "TR", "BL", "BR"], ...], NonEmpty] = ("TL", "BR", "BL", "TR")
+    epochs: Count = 150
+    max_steps: Count = 100
     agents: tuple[Literal["flat"], ...] = ("flat",)
-    ks: tuple[int, ...] = (4, 12, 52)
-    weightings: tuple[Weighting, ...] = ("narrative", "literal", "geometric")
+    ks: tuple[Count, ...] = (4, 12, 52)
+    weightings: Annotated[tuple[Weighting, ...], NonEmpty] = ("narrative", "literal", "geometric")
     goals: Literal["corner", "room"] = "corner"
-    prior: float = 1.0
+    prior: Annotated[float, Range(0, 1)] = 1.0
     fit: Literal["plain", "weighted", "nnls"] = "plain"
     read: Literal["entered", "argmax", "soft"] = "entered"
     consult: Literal["passive", "every", "controlled"] = "passive"
-    alpha: float = 1.0
+    alpha: Positive = 1.0
 
 
 def tasks_for(lm, names, goals):
@@ -209,8 +226,18 @@ def plot_sensitivity(record):
 
 SENSITIVITY = Fig42SensitivityConfig(seeds=10, weightings=("literal",))
 
+
+def peak_bytes(config: Fig42Config, n_seeds: int) -> float:
+    """Estimated peak bytes: one batched run per seed for every agent, with its curves."""
+    agents = 1 + len(config.ks) * len(config.weightings)
+    return learner_bytes(n_seeds, 208, agents * len(config.tasks) * config.epochs) + nmf_bytes(
+        104, 104, max(config.ks, default=1)
+    )
+
+
 EXPERIMENTS = [
     Experiment(
+        peak_bytes=peak_bytes,
         id="fig4_2",
         title="Online MLMDP on four rooms, literal corner goals, k = 4, 12, 52 vs flat, both weightings",
         thesis="Fig 4.2",
@@ -220,6 +247,7 @@ EXPERIMENTS = [
         quick=QUICK,
     ),
     Experiment(
+        peak_bytes=peak_bytes,
         id="fig4_2_rooms",
         title="Online MLMDP on four rooms with room goals (each task = the exits of the corner's room)",
         thesis="Fig 4.2 (Sec. 4.3 post-office argument)",
@@ -229,6 +257,7 @@ EXPERIMENTS = [
         quick=QUICK,
     ),
     Experiment(
+        peak_bytes=peak_bytes,
         id="fig4_2_sensitivity",
         title="Online MLMDP sensitivity: one factor at a time from the literal setup, plus one combination",
         thesis="Fig 4.2 (robustness)",

@@ -12,11 +12,12 @@ statistics of :func:`hlmdp.experiments.fig6_4_continue.compare`.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 from hlmdp.agents.online import expected_episode_steps
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment
+from hlmdp.experiment import Config, Count, Experiment, NonEmpty
+from hlmdp.experiments.common import learner_bytes, nmf_bytes
 from hlmdp.experiments.fig4_2 import tasks_for
 from hlmdp.experiments.fig6_4_continue import compare, layer_name, plot_panels
 from hlmdp.hierarchy import Hierarchy
@@ -27,13 +28,13 @@ class Fig42ContinueConfig(Config):
     """Tasks ``tasks`` for each goal kind in ``goals``, ``epochs`` episodes of at most ``max_steps`` steps under
     ``nongoal``; flat and a library per size in ``ks``, each under every mode in ``highers``."""
 
-    tasks: tuple[Literal["TL", "TR", "BL", "BR"], ...] = ("TL", "BR", "BL", "TR")
-    goals: tuple[Literal["corner", "room"], ...] = ("corner", "room")
-    epochs: int = 150
-    max_steps: int = 100
+    tasks: Annotated[tuple[Literal["TL", "TR", "BL", "BR"], ...], NonEmpty] = ("TL", "BR", "BL", "TR")
+    goals: Annotated[tuple[Literal["corner", "room"], ...], NonEmpty] = ("corner", "room")
+    epochs: Count = 150
+    max_steps: Count = 100
     nongoal: Literal["terminate", "continue"] = "continue"
-    ks: tuple[int, ...] = (4, 12, 52)
-    highers: tuple[Literal["exact", "learned"], ...] = ("exact", "learned")
+    ks: tuple[Count, ...] = (4, 12, 52)
+    highers: Annotated[tuple[Literal["exact", "learned"], ...], NonEmpty] = ("exact", "learned")
 
 
 def run(config: Fig42ContinueConfig, seeds):
@@ -62,7 +63,17 @@ def plot(record):
 
 FULL = Fig42ContinueConfig(seeds=10)
 
+
+def peak_bytes(config: Fig42ContinueConfig, n_seeds: int) -> float:
+    """Estimated peak bytes: one batched run per seed for every agent and goal kind, with its curves."""
+    agents = (1 + len(config.ks) * len(config.highers)) * len(config.goals)
+    return learner_bytes(n_seeds, 208, agents * len(config.tasks) * config.epochs) + nmf_bytes(
+        104, 104, max(config.ks, default=1)
+    )
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig4_2_continue",
     title="Four rooms, continuing episodes: flat vs k4 / k12 / k52, exact vs learned higher layer",
     thesis="Fig 4.2 (protocol departure: non-goal exits do not end the episode)",

@@ -19,10 +19,11 @@ the second eigenvalue (the power method's contraction rate).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Annotated
 
 import numpy as np
 
-from hlmdp.experiment import Config, Experiment
+from hlmdp.experiment import Config, Count, Experiment, Range
 from hlmdp.experiments.common import pyplot
 from hlmdp.solvers import stationary_inverse_power, stationary_power
 from hlmdp.utils import progress
@@ -32,10 +33,10 @@ from hlmdp.utils import progress
 class Fig43Config(Config):
     """``n_matrices`` random ``size x size`` matrices per seed, ``n_iter`` iterations, shift ``delta`` (Eqn 4.11)."""
 
-    n_matrices: int = 1000
-    size: int = 50
-    n_iter: int = 20
-    delta: float = 1.0 - 1e-6
+    n_matrices: Count = 1000
+    size: Annotated[int, Range(2)] = 50
+    n_iter: Count = 20
+    delta: Annotated[float, Range(0, 1, lo_open=True, hi_open=True)] = 1.0 - 1e-6
 
 
 def random_row_stochastic(n_matrices: int, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -115,7 +116,15 @@ def plot(record: dict):
     return fig
 
 
+def peak_bytes(config: Fig43Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the ``n_matrices`` dense ``size x size`` matrices of a seed (and their solves), and every seed's errors."""
+    return 4 * 8.0 * config.n_matrices * config.size**2 + n_seeds * 64.0 * config.n_matrices * (
+        2 * config.n_iter + 3
+    )
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig4_3",
     title="Inverse power iteration converges in ~1 step; power iteration geometrically",
     thesis="Fig 4.3 (Sec. 4.4)",

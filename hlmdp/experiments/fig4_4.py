@@ -20,8 +20,8 @@ import numpy as np
 
 from hlmdp import subtasks as st
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import fit_nmf, pyplot
+from hlmdp.experiment import Config, Count, Experiment
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot
 from hlmdp.tasks import TaskBasis
 from hlmdp.utils import progress
 
@@ -30,9 +30,9 @@ from hlmdp.utils import progress
 class Fig44Config(Config):
     """Subtask counts ``k_min..k_max`` and the NMF's ``max_iter``."""
 
-    k_min: int = 1
-    k_max: int = 104
-    max_iter: int = 100
+    k_min: Count = 1
+    k_max: Count = 104
+    max_iter: Count = 100
 
 
 def run(config: Fig44Config, seeds: list[int]) -> dict:
@@ -68,7 +68,13 @@ def plot(record: dict):
     return fig
 
 
+def peak_bytes(config: Fig44Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the NMF fits up to ``k_max``."""
+    return nmf_bytes(104, 104, config.k_max)
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig4_4",
     title="Orthogonality (diagonal dominance of D^T D) of NMF factors vs k",
     thesis="Fig 4.4",

@@ -21,12 +21,13 @@ Results per domain and k: ``D`` (columns scaled to max 1) and where each subtask
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Annotated
 
 import numpy as np
 
 from hlmdp.domains import hairpin, nested_rooms, taxi
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import fit_nmf, pyplot, show
+from hlmdp.experiment import Config, Count, Experiment, NonEmpty
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show
 from hlmdp.tasks import TaskBasis, implied_boundary_reward
 
 
@@ -34,9 +35,9 @@ from hlmdp.tasks import TaskBasis, implied_boundary_reward
 class Fig51Config(Config):
     """Subtask counts ``ks`` for nested rooms and the hairpin, ``taxi_k`` for taxi, the NMF's ``max_iter``."""
 
-    ks: tuple[int, ...] = (4, 9, 16)
-    taxi_k: int = 5
-    max_iter: int = 100
+    ks: Annotated[tuple[Count, ...], NonEmpty] = (4, 9, 16)
+    taxi_k: Count = 5
+    max_iter: Count = 100
 
 
 def _shares(labels: np.ndarray, n_labels: int, D: np.ndarray) -> np.ndarray:
@@ -127,7 +128,13 @@ def plot(record: dict):
     return fig
 
 
+def peak_bytes(config: Fig51Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the NMF fits."""
+    return nmf_bytes(960, 960, max(*config.ks, config.taxi_k))
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig5_1",
     title="NMF subtasks: nested rooms and hairpin (k=4,9,16), taxi (k=5)",
     thesis="Fig 5.1",

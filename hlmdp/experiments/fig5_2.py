@@ -19,8 +19,8 @@ import numpy as np
 
 from hlmdp import subtasks as st
 from hlmdp.domains import four_rooms
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import fit_nmf, pyplot, show
+from hlmdp.experiment import Config, Count, Experiment
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show
 from hlmdp.tasks import TaskBasis
 
 
@@ -28,9 +28,9 @@ from hlmdp.tasks import TaskBasis
 class Fig52Config(Config):
     """``k`` subtasks (NMF with ``max_iter`` updates) and the ``top`` states ranked by each score."""
 
-    k: int = 4
-    top: int = 4
-    max_iter: int = 100
+    k: Count = 4
+    top: Count = 4
+    max_iter: Count = 100
 
 
 def _ranks(score: np.ndarray, items: np.ndarray) -> list[int]:
@@ -101,7 +101,13 @@ def plot(record: dict):
     return fig
 
 
+def peak_bytes(config: Fig52Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the NMF fit."""
+    return nmf_bytes(960, 960, config.k)
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig5_2",
     title="NMF k=4 subtasks vs betweenness vs instability: doorways",
     thesis="Fig 5.2",

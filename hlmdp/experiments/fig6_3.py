@@ -11,12 +11,13 @@ should match (60 -> room, 15 -> house, 3 -> community; 960 -> room). Determinist
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Annotated
 
 import numpy as np
 
 from hlmdp.domains.city import city
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import pyplot
+from hlmdp.experiment import Config, Count, Experiment, Index, NonEmpty
+from hlmdp.experiments.common import nmf_bytes, pyplot
 from hlmdp.hierarchy import Hierarchy
 from hlmdp.utils import progress
 
@@ -28,9 +29,9 @@ MATCH = {60: "room", 15: "house", 3: "community", 960: "room"}
 class Fig63Config(Config):
     """Layer sizes of the ``deep`` hierarchy, the ``shallow`` NMF sizes, and how many subtasks to ``draw``."""
 
-    deep: tuple[int, ...] = (960, 60, 15, 3)
-    shallow: tuple[int, ...] = (60, 15, 3)
-    draw: int = 6
+    deep: Annotated[tuple[Count, ...], NonEmpty] = (960, 60, 15, 3)
+    shallow: tuple[Count, ...] = (60, 15, 3)
+    draw: Index = 6
 
 
 def _purity(lm, h, layer):
@@ -95,7 +96,13 @@ def plot(record):
     return fig
 
 
+def peak_bytes(config: Fig63Config, n_seeds: int) -> float:
+    """Estimated peak bytes: the NMF fits of the layers."""
+    return nmf_bytes(960, 960, max(*config.deep, *config.shallow))
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig6_3",
     title="City: deep hierarchy [960, 60, 15, 3] vs shallow NMF of the same sizes; purity of projected subtasks",
     thesis="Fig 6.3",

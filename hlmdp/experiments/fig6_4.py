@@ -10,15 +10,22 @@ show learning (the optimum needs about 108 from a uniform start), so every agent
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from hlmdp.agents import ZLearning, run_sequence
 from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps
 from hlmdp.domains import ring
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import plot_curve, pyplot, step_summary, task_boundaries
+from hlmdp.experiment import Config, Count, Experiment, NonEmpty, Range
+from hlmdp.experiments.common import (
+    learner_bytes,
+    nmf_bytes,
+    plot_curve,
+    pyplot,
+    step_summary,
+    task_boundaries,
+)
 from hlmdp.hierarchy import Hierarchy
 
 
@@ -28,13 +35,16 @@ class Fig64Config(Config):
     ``caps`` (``figure_cap`` drawn); flat (``[]``) and layer sizes in ``hierarchies``, each library agent under
     every weighting in ``weightings`` (geometric: the named variant of :mod:`hlmdp.agents.online`)."""
 
-    n: int = 200
-    tasks: tuple[Literal["Q1", "Q2", "Q3", "Q4"], ...] = ("Q1", "Q3", "Q2", "Q4")
-    epochs: int = 150
-    caps: tuple[int, ...] = (1000, 300)
-    figure_cap: int = 1000
-    hierarchies: tuple[tuple[int, ...], ...] = ((), (66,), (66, 22), (66, 22, 7))
-    weightings: tuple[Literal["narrative", "literal", "geometric"], ...] = ("narrative", "geometric")
+    n: Annotated[int, Range(4)] = 200
+    tasks: Annotated[tuple[Literal["Q1", "Q2", "Q3", "Q4"], ...], NonEmpty] = ("Q1", "Q3", "Q2", "Q4")
+    epochs: Count = 150
+    caps: Annotated[tuple[Count, ...], NonEmpty] = (1000, 300)
+    figure_cap: Count = 1000
+    hierarchies: Annotated[tuple[tuple[Count, ...], ...], NonEmpty] = ((), (66,), (66, 22), (66, 22, 7))
+    weightings: Annotated[tuple[Literal["narrative", "literal", "geometric"], ...], NonEmpty] = (
+        "narrative",
+        "geometric",
+    )
 
 
 def _name(sizes):
@@ -96,7 +106,17 @@ def plot(record):
 
 FULL = Fig64Config(seeds=10)
 
+
+def peak_bytes(config: Fig64Config, n_seeds: int) -> float:
+    """Estimated peak bytes: one batched run per seed for every agent on the ring, and each layer's NMF."""
+    agents = len(config.hierarchies) * len(config.weightings) * len(config.caps)
+    return learner_bytes(n_seeds, 2 * config.n, agents * len(config.tasks) * config.epochs) + nmf_bytes(
+        config.n, config.n, config.n
+    )
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig6_4",
     title="Deep hierarchies on the ring: flat vs [66], [66, 22], [66, 22, 7], step caps 1000 and 300",
     thesis="Fig 6.4",

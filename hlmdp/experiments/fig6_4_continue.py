@@ -19,15 +19,22 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from hlmdp.agents import ZLearning, run_sequence
 from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps
 from hlmdp.domains import ring
-from hlmdp.experiment import Config, Experiment
-from hlmdp.experiments.common import plot_curve, pyplot, step_summary, task_boundaries
+from hlmdp.experiment import Config, Count, Experiment, NonEmpty, Range
+from hlmdp.experiments.common import (
+    learner_bytes,
+    nmf_bytes,
+    plot_curve,
+    pyplot,
+    step_summary,
+    task_boundaries,
+)
 from hlmdp.hierarchy import Hierarchy
 from hlmdp.lmdp import LMDP
 from hlmdp.utils import progress, quiet_progress
@@ -41,13 +48,13 @@ class Fig64ContinueConfig(Config):
     ``nongoal``; flat and the layer sizes in ``hierarchies``, each under every mode in ``highers``; the online
     options ``weighting`` and ``consult`` (:class:`hlmdp.agents.online.OnlineMLMDP`)."""
 
-    n: int = 200
-    tasks: tuple[Literal["Q1", "Q2", "Q3", "Q4"], ...] = ("Q1", "Q3", "Q2", "Q4")
-    epochs: int = 150
-    max_steps: int = 1000
+    n: Annotated[int, Range(4)] = 200
+    tasks: Annotated[tuple[Literal["Q1", "Q2", "Q3", "Q4"], ...], NonEmpty] = ("Q1", "Q3", "Q2", "Q4")
+    epochs: Count = 150
+    max_steps: Count = 1000
     nongoal: Literal["terminate", "continue"] = "continue"
-    hierarchies: tuple[tuple[int, ...], ...] = ((66,), (66, 22), (66, 22, 7))
-    highers: tuple[Higher, ...] = ("exact", "learned")
+    hierarchies: Annotated[tuple[tuple[Count, ...], ...], NonEmpty] = ((66,), (66, 22), (66, 22, 7))
+    highers: Annotated[tuple[Higher, ...], NonEmpty] = ("exact", "learned")
     weighting: Literal["narrative", "literal", "geometric"] = "narrative"
     consult: Literal["passive", "every", "controlled"] = "passive"
 
@@ -158,7 +165,17 @@ def plot(record):
 
 FULL = Fig64ContinueConfig(seeds=10)
 
+
+def peak_bytes(config: Fig64ContinueConfig, n_seeds: int) -> float:
+    """Estimated peak bytes: one batched run per seed for every agent on the ring, and each layer's NMF."""
+    agents = 1 + len(config.hierarchies) * len(config.highers)
+    return learner_bytes(n_seeds, 2 * config.n, agents * len(config.tasks) * config.epochs) + nmf_bytes(
+        config.n, config.n, config.n
+    )
+
+
 EXPERIMENT = Experiment(
+    peak_bytes=peak_bytes,
     id="fig6_4_continue",
     title="Ring, continuing episodes: flat vs [66], [66, 22], [66, 22, 7], exact vs learned higher layers",
     thesis="Fig 6.4 (protocol departure: non-goal exits do not end the episode)",

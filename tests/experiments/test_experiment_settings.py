@@ -63,7 +63,13 @@ def test_json_values_are_converted_and_checked():
         ({"deep": "other"}, "deep must be one of 'heuristic' or a list of"),
         ({"inner": {"name": "x", "depth": 1}}, r"inner has no setting\(s\) \['depth'\]"),
         ({"seeds": 0}, "seeds must be at least 1"),
+        ({"rate": float("nan")}, "rate must be a finite number, got nan"),
+        ({"rate": float("-inf")}, "rate must be a finite number, got -inf"),
+        ({"extra": {"k": float("nan")}}, None),  # Any: taken as it is
     ):
+        if msg is None:
+            Toy(**kw)
+            continue
         with pytest.raises(SettingsError, match=msg):
             Toy(**kw)
 

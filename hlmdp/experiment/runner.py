@@ -1,14 +1,5 @@
-"""Running the thesis experiments: one :class:`Experiment` per figure, packaged in :mod:`hlmdp.experiments`.
-
-Each module ``hlmdp/experiments/<id>.py`` defines ``EXPERIMENT = Experiment(...)`` (or a list
-``EXPERIMENTS``): its settings as a frozen :class:`Config` dataclass (``config``; ``quick`` is a
-``dataclasses.replace`` of it for a smoke run), a ``run`` that takes ``(config, seeds)`` and
-returns JSON-able numbers (or the per-seed pair ``run_seed`` / ``combine``), and a ``plot`` that takes the
-whole result record and returns a matplotlib figure. :func:`run_experiment` adds seeds, settings, versions
-and timing and writes ``<out>/<id>.json`` and ``<out>/<id>.png`` atomically. The record's ``config`` is
-``dataclasses.asdict`` of the settings as JSON types, so a record can be read (and re-plotted) without the
-dataclass. Experiments import ``hlmdp``; the library never imports them except here, by module name.
-"""
+"""Running the thesis experiments: one :class:`Experiment` per figure, packaged in :mod:`hlmdp.experiments`;
+:func:`find_experiments` finds them and :func:`run_experiment` runs one and writes its record."""
 
 from __future__ import annotations
 
@@ -23,194 +14,25 @@ import pkgutil
 import sys
 import time
 import types
-import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from hlmdp import parallel
+from hlmdp.experiment.settings import Config, ConfigLike, SettingsError, settings_dict
 from hlmdp.parallel import Backend
-from hlmdp.utils import save_figure, to_jsonable, versions, write_json
+from hlmdp.utils import available_memory, check_path, save_figure, to_jsonable, versions, write_json
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = [
-    "Config",
-    "Experiment",
-    "Settings",
-    "SettingsError",
-    "experiments_dir",
-    "find_experiments",
-    "run_experiment",
-    "settings_dict",
-]
+__all__ = ["Experiment", "check_run", "experiments_dir", "find_experiments", "run_experiment"]
 
 PACKAGE = "hlmdp.experiments"
-
-
-class SettingsError(ValueError):
-    """A setting that does not exist or has the wrong type or value; the message names it."""
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Typed settings
-# ---------------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Settings:
-    """A frozen dataclass whose fields are checked against their declared types on construction.
-
-    Subclasses declare typed fields with defaults (``int``, ``float``, ``bool``, ``str``, ``Literal[...]``,
-    ``tuple[T, ...]``, ``tuple[A, B]``, ``dict[str, T]``, unions, ``Any`` and nested :class:`Settings`).
-    Values may arrive as JSON (``--set key=value``): lists become tuples, ints become floats where a float
-    is declared, and a nested :class:`Settings` may be given as a dict. Any other mismatch raises
-    :class:`SettingsError` naming the field.
-    """
-
-    def __post_init__(self) -> None:
-        hints = _hints(type(self))
-        for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _coerce(getattr(self, f.name), hints[f.name], f.name))
-
-    @classmethod
-    def keys(cls) -> list[str]:
-        """The setting names, in declaration order."""
-        return [f.name for f in dataclasses.fields(cls)]
-
-
-@dataclass(frozen=True)
-class Config(Settings):
-    """The base of every experiment's settings; ``seeds`` is the default number of seeds."""
-
-    seeds: int = 1
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.seeds < 1:
-            raise SettingsError(f"seeds must be at least 1, got {self.seeds}")
-
-
-def _hints(cls: type) -> dict[str, object]:
-    return typing.get_type_hints(cls)
-
-
-def _type_name(tp: object) -> str:
-    origin = typing.get_origin(tp)
-    if tp is Any:
-        return "anything"
-    if origin is typing.Literal:
-        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
-    if origin in (types.UnionType, typing.Union):
-        return " or ".join(_type_name(a) for a in typing.get_args(tp))
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of ({_type_name(args[0])})"
-        return f"a list of {len(args)} ({', '.join(_type_name(a) for a in args)})"
-    if origin is dict:
-        return f"an object of ({_type_name(typing.get_args(tp)[1])})"
-    if tp is type(None):
-        return "null"
-    if dataclasses.is_dataclass(tp):
-        return f"an object with keys {[f.name for f in dataclasses.fields(tp)]}"
-    names = {bool: "true or false", int: "an int", float: "a number", str: "a string"}
-    return names.get(tp, getattr(tp, "__name__", str(tp)))
-
-
-def _bad(value: object, tp: object, key: str) -> SettingsError:
-    return SettingsError(f"{key} must be {_type_name(tp)}, got {value!r}")
-
-
-_UNIONS = (types.UnionType, typing.Union)
-_SCALARS = {bool: (bool,), int: (int,), float: (int, float), str: (str,), type(None): (type(None),)}
-
-
-def _coerce(value: object, tp: object, key: str) -> object:
-    """``value`` checked against (and, for JSON shapes, converted to) the declared type ``tp``."""
-    origin = typing.get_origin(tp)
-    if tp is Any:
-        return value
-    if origin is typing.Literal:
-        if not any(type(value) is type(a) and value == a for a in typing.get_args(tp)):
-            raise _bad(value, tp, key)
-        return value
-    if origin in _UNIONS:
-        return _coerce_union(value, tp, key)
-    if origin is tuple:
-        return _coerce_tuple(value, tp, key)
-    if origin is dict:
-        if not isinstance(value, Mapping):
-            raise _bad(value, tp, key)
-        k_tp, v_tp = typing.get_args(tp)
-        return {_coerce(k, k_tp, key): _coerce(v, v_tp, f"{key}.{k}") for k, v in value.items()}
-    if dataclasses.is_dataclass(tp):
-        return _coerce_nested(value, tp, key)
-    if tp not in _SCALARS:
-        raise TypeError(f"setting {key}: unsupported declared type {tp!r}")
-    if not isinstance(value, _SCALARS[tp]) or (isinstance(value, bool) and tp is not bool):
-        raise _bad(value, tp, key)  # (bool is an int subclass, but true is no count)
-    return float(value) if tp is float else value
-
-
-def _coerce_union(value: object, tp: object, key: str) -> object:
-    """The first arm of the union that accepts ``value``."""
-    args = typing.get_args(tp)
-    errors = []
-    for arg in args:
-        try:
-            return _coerce(value, arg, key)
-        except SettingsError as err:
-            errors.append(err)
-    arms = [i for i, a in enumerate(args) if a is not type(None)]
-    if value is not None and len(arms) == 1:
-        raise errors[arms[0]]  # ``X | None`` given a wrong X: say what is wrong with it
-    raise _bad(value, tp, key)
-
-
-def _coerce_tuple(value: object, tp: object, key: str) -> tuple:
-    """A JSON list (or a tuple) as ``tuple[T, ...]`` or the fixed-length ``tuple[A, B, ...]``."""
-    if not isinstance(value, list | tuple):
-        raise _bad(value, tp, key)
-    args = typing.get_args(tp)
-    if len(args) == 2 and args[1] is Ellipsis:
-        args = (args[0],) * len(value)
-    elif len(value) != len(args):
-        raise _bad(value, tp, key)
-    return tuple(_coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
-
-
-def _coerce_nested(value: object, tp: type, key: str) -> object:
-    """A nested settings dataclass, or a JSON object of its fields."""
-    if isinstance(value, tp):
-        return value
-    if not isinstance(value, Mapping):
-        raise _bad(value, tp, key)
-    names = [f.name for f in dataclasses.fields(tp)]
-    unknown = sorted(set(value) - set(names))
-    if unknown:
-        raise SettingsError(f"{key} has no setting(s) {unknown}; settings: {names}")
-    try:
-        return tp(**value)
-    except SettingsError as err:
-        raise SettingsError(f"{key}.{err}") from None
-    except TypeError as err:  # a required field is missing
-        raise SettingsError(f"{key}: {err}") from None
-
-
-def settings_dict(config: ConfigLike) -> dict:
-    """Settings as plain JSON data: ``dataclasses.asdict`` of a :class:`Settings` (tuples as lists)."""
-    raw = dataclasses.asdict(config) if dataclasses.is_dataclass(config) else dict(config)
-    return json.loads(json.dumps(to_jsonable(raw)))
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Experiments
-# ---------------------------------------------------------------------------------------------------------
-ConfigLike = Config | Mapping[str, object]  # an experiment's settings: a Config, or a plain dict of them
 
 
 @dataclass(frozen=True)
@@ -230,6 +52,8 @@ class Experiment:
         quick: the settings of ``--quick`` (must finish in well under a minute): a ``dataclasses.replace``
             of ``config``, or a dict of overrides of it.
         thesis: the figure or section reproduced.
+        peak_bytes: ``peak_bytes(config, n_seeds) -> float``, an estimate of the run's peak memory from its
+            sizes, so that a run the machine cannot hold is refused before it starts (:func:`check_run`).
     """
 
     id: str
@@ -241,6 +65,7 @@ class Experiment:
     thesis: str = ""
     run_seed: Callable[..., dict] | None = None
     combine: Callable[[ConfigLike, list[dict]], dict] | None = None
+    peak_bytes: Callable[[ConfigLike, int], float] | None = None
 
     def __post_init__(self) -> None:
         if self.run is None and (self.run_seed is None or self.combine is None):
@@ -315,21 +140,49 @@ def _folder_package(d: Path) -> str:
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
         if spec.loader is not None:
-            spec.loader.exec_module(module)
+            try:
+                spec.loader.exec_module(module)
+            except Exception as err:  # the folder's __init__.py: any error it raises, as one line
+                del sys.modules[name]
+                raise ValueError(f"experiments folder {d}: __init__.py does not load: {_why(err)}") from None
         _FOLDERS[name] = d
     return name
+
+
+def _why(err: BaseException) -> str:
+    where = f" (line {err.lineno})" if isinstance(err, SyntaxError) and err.lineno else ""
+    return f"{type(err).__name__}: {err.msg if isinstance(err, SyntaxError) else err}{where}"
+
+
+def _where(info: pkgutil.ModuleInfo) -> str:
+    return f"experiment module {Path(getattr(info.module_finder, 'path', '.')) / info.name}.py"
+
+
+def _load(name: str, info: pkgutil.ModuleInfo) -> types.ModuleType:
+    """Import one experiment module; any error it raises (a syntax error, a failing import) becomes one
+    ``ValueError`` line naming the file."""
+    try:
+        return importlib.import_module(name)
+    except Exception as err:
+        sys.modules.pop(name, None)
+        raise ValueError(f"{_where(info)} does not load: {_why(err)}") from None
 
 
 def find_experiments(directory: str | os.PathLike | None = None) -> dict[str, Experiment]:
     """Every experiment, by id: from the modules of :mod:`hlmdp.experiments`, or of ``directory`` (or
     ``$HLMDP_EXPERIMENTS``) when given. Modules whose name starts with ``_`` are skipped; a module
-    contributes its ``EXPERIMENT`` / ``EXPERIMENTS``, if any."""
+    contributes its ``EXPERIMENT`` / ``EXPERIMENTS``, if any.
+
+    Raises:
+        ValueError: the folder is missing, or a module in it does not load (the message names the file and
+            the error, e.g. a ``SyntaxError`` with its line).
+    """
     if directory is None and os.environ.get("HLMDP_EXPERIMENTS"):
         directory = os.environ["HLMDP_EXPERIMENTS"]
     if directory is None:
         package = importlib.import_module(PACKAGE)
     else:
-        d = Path(directory)
+        d = check_path(directory, "experiments folder")
         if not d.is_dir():
             raise ValueError(f"experiments folder {d} not found")
         package = importlib.import_module(_folder_package(d))
@@ -337,8 +190,10 @@ def find_experiments(directory: str | os.PathLike | None = None) -> dict[str, Ex
     for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
         if info.name.startswith("_") or info.ispkg:
             continue
-        mod = importlib.import_module(f"{package.__name__}.{info.name}")
+        mod = _load(f"{package.__name__}.{info.name}", info)
         exps = getattr(mod, "EXPERIMENTS", None) or ([mod.EXPERIMENT] if hasattr(mod, "EXPERIMENT") else [])
+        if not isinstance(exps, list | tuple) or not all(isinstance(e, Experiment) for e in exps):
+            raise ValueError(f"{_where(info)}: EXPERIMENT must be an Experiment (EXPERIMENTS a list of them)")
         for e in exps:
             if e.id in found:
                 raise ValueError(f"experiment id {e.id!r} defined twice (second in {mod.__name__})")
@@ -375,18 +230,11 @@ def run_experiment(
         SettingsError: an override names no setting or has the wrong type or value.
     """
     backend = Backend.of(backend)
-    config = exp.settings(quick=quick, overrides=overrides)
-    seed_list = _seed_list(config, seeds)
-    if isinstance(config, Config):
-        config = dataclasses.replace(config, seeds=len(seed_list))
-    else:
-        config = {**config, "seeds": len(seed_list)}
+    config, seed_list = check_run(exp, quick=quick, seeds=seeds, overrides=overrides, backend=backend)
     started = datetime.now(UTC).isoformat(timespec="seconds")
     t0 = time.perf_counter()
     if exp.run_seed is not None:
         results = _run_per_seed(exp, config, seed_list, Path(out), backend)
-    elif backend.kind != "serial":
-        raise ValueError(f"{exp.id} has no per-seed form (run_seed + combine); run it with backend='serial'")
     else:
         results = exp.run(config, seed_list)
     record = {
@@ -405,16 +253,74 @@ def run_experiment(
     return record
 
 
-def _seed_list(config: ConfigLike, seeds: int | list[int] | None) -> list[int]:
-    """The seeds of a run: ``0..seeds-1`` for a count (default ``config.seeds``), or the given list."""
+SEED_BYTES = 16_384  # the runner's own memory per seed: its cell, its result, its entries in the record
+
+
+def check_run(
+    exp: Experiment,
+    *,
+    quick: bool = False,
+    seeds: int | list[int] | None = None,
+    overrides: Mapping | None = None,
+    backend: Backend | str = "serial",
+) -> tuple[ConfigLike, list[int]]:
+    """Everything :func:`run_experiment` checks before it starts, without running: the settings with
+    ``overrides`` (types and declared bounds), the seeds, the backend, and the run's estimated memory
+    against what the machine has available. Returns ``(config, seed list)``.
+
+    Raises:
+        SettingsError: a bad override. ValueError: bad seeds, a per-seed backend for an experiment without
+            a per-seed form, or a run too large for the machine (the message gives the estimate).
+    """
+    backend = Backend.of(backend)
+    config = exp.settings(quick=quick, overrides=overrides)
+    if exp.run_seed is None and backend.kind != "serial":
+        raise ValueError(f"{exp.id} has no per-seed form (run_seed + combine); run it with backend 'serial'")
+    n_seeds = _n_seeds(config, seeds)
+    _check_memory(exp, config, n_seeds)
+    seed_list = list(range(n_seeds)) if not isinstance(seeds, list | tuple) else [int(s) for s in seeds]
+    if isinstance(config, Config):
+        return dataclasses.replace(config, seeds=n_seeds), seed_list
+    return {**config, "seeds": n_seeds}, seed_list
+
+
+def _n_seeds(config: ConfigLike, seeds: int | list[int] | tuple[int, ...] | None) -> int:
+    """How many seeds a run has: ``seeds`` (a count or a list of distinct non-negative ints), else
+    ``config.seeds``."""
     if seeds is None:
-        seeds = int(config.seeds if isinstance(config, Config) else config.get("seeds", 1))
-    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds < 1:
-        raise ValueError(f"seeds must be >= 1, got {seeds}")
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    if not seed_list:
-        raise ValueError("at least one seed is needed")
-    return seed_list
+        seeds = config.seeds if isinstance(config, Config) else config.get("seeds", 1)
+    if isinstance(seeds, list | tuple):
+        bad = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0]
+        if bad or not seeds or len(set(seeds)) != len(seeds):
+            raise ValueError(
+                f"seeds must be a non-empty list of distinct integers >= 0, got {list(seeds)[:8]!r}"
+            )
+        return len(seeds)
+    if isinstance(seeds, bool) or not isinstance(seeds, int | np.integer) or seeds < 1:
+        raise ValueError(f"seeds must be an integer >= 1 (a count) or a list of seeds, got {seeds!r}")
+    return int(seeds)
+
+
+def _check_memory(exp: Experiment, config: ConfigLike, n_seeds: int) -> None:
+    """Refuse a run whose estimated memory (:attr:`Experiment.peak_bytes` plus :data:`SEED_BYTES` per seed)
+    exceeds the memory this machine has available."""
+    need = n_seeds * SEED_BYTES + (
+        float(exp.peak_bytes(config, n_seeds)) if exp.peak_bytes is not None else 0.0
+    )
+    have = available_memory()
+    if have is not None and need > have:
+        raise ValueError(
+            f"{exp.id} with {n_seeds} seed(s) needs about {_bytes(need)} of memory, more than the "
+            f"{_bytes(have)} this machine has available; use fewer --seeds or smaller sizes (--set)"
+        )
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
+        if n < 1024 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} PB"
 
 
 def _write_record(exp: Experiment, out: Path, record: dict) -> None:
