@@ -128,7 +128,10 @@ def _start(lm: LMDPLike, z0: ArrayLike | None, b: np.ndarray) -> np.ndarray:
         raise ValueError(
             f"z0 must have {lm.n_interior} (interior) or {lm.n_states} (all) rows matching q_B's columns, got {z0.shape}"
         )
-    return z0[: lm.n_interior].copy()
+    z0 = z0[: lm.n_interior].copy()
+    if not np.all(np.isfinite(z0)) or np.any(z0 < 0):
+        raise ValueError("z0 must be finite and non-negative (a desirability z = exp(-v), Eqn 2.11)")
+    return z0
 
 
 def _check_iters(max_iter: int) -> None:

@@ -23,8 +23,10 @@ def controlled(P: sp.csr_matrix, z: ArrayLike, *, log: bool = False) -> sp.csr_m
     if z.shape != (P.shape[0],):
         raise ValueError(f"z must have shape ({P.shape[0]},) (one value per state), got {z.shape}")
     if log:
-        if np.any(np.isnan(z)):
-            raise ValueError("log z has NaN entries")
+        if np.any(np.isnan(z)) or np.any(z == np.inf):
+            raise ValueError(
+                "log z has NaN or +inf entries (-inf, z = 0, is the only non-finite value allowed)"
+            )
         vals = z[P.indices]
     else:
         if np.any(~np.isfinite(z)) or np.any(z < 0):
@@ -65,6 +67,8 @@ def hitting_times(
     if method not in ("auto", "direct", "iterative"):
         raise ValueError(f"method must be 'auto', 'direct' or 'iterative', got {method!r}")
     U = sp.csr_matrix(U)
+    if U.nnz and (not np.all(np.isfinite(U.data)) or np.any(U.data < 0)):
+        raise ValueError("U must be finite and non-negative (row-stochastic dynamics)")
     U_II = U[:n_interior, :n_interior]
     A = (sp.identity(n_interior, format="csc") - U_II).tocsc()
     b = np.ones(n_interior)

@@ -156,6 +156,8 @@ def _normalised_iterates(
     step: Callable[[np.ndarray], np.ndarray], x0: ArrayLike, n: int, n_iter: int
 ) -> np.ndarray:
     """``(n_iter + 1, n)`` iterates ``x <- step(x) / sum`` from ``x0`` (normalised to sum 1 first)."""
+    if isinstance(n_iter, bool) or not isinstance(n_iter, int | np.integer) or n_iter < 0:
+        raise ValueError(f"n_iter must be an integer >= 0, got {n_iter!r}")
     x = _start_distribution(x0, n)
     out = [x]
     for _ in range(n_iter):
@@ -165,11 +167,20 @@ def _normalised_iterates(
     return np.array(out)
 
 
+def _check_stochastic(P: np.ndarray) -> None:
+    P = np.asarray(P)
+    if P.ndim != 2 or P.shape[0] != P.shape[1]:
+        raise ValueError(f"P must be a square (n, n) matrix, got shape {P.shape}")
+    if not np.all(np.isfinite(P)) or np.any(P < 0) or not np.allclose(P.sum(axis=1), 1.0):
+        raise ValueError("P must be finite and row-stochastic (non-negative rows summing to 1)")
+
+
 def stationary_power(P: np.ndarray, x0: np.ndarray, n_iter: int) -> np.ndarray:
     """Power iteration ``x <- x P`` for the stationary distribution of row-stochastic ``P``.
 
     Returns the ``(n_iter + 1, n)`` iterates (including ``x0``), each normalised to sum 1.
     """
+    _check_stochastic(P)
     return _normalised_iterates(lambda x: x @ P, x0, P.shape[0], n_iter)
 
 
@@ -180,6 +191,9 @@ def stationary_inverse_power(
 
     Returns the ``(n_iter + 1, n)`` iterates (including ``x0``).
     """
+    _check_stochastic(P)
+    if not (np.isfinite(delta) and 0.0 < delta < 1.0):
+        raise ValueError(f"delta must be in (0, 1) (delta I - P is singular at 1), got {delta!r}")
     n = P.shape[0]
     lu = sla.lu_factor((delta * np.eye(n) - P).T)
     return _normalised_iterates(lambda x: sla.lu_solve(lu, x), x0, n, n_iter)

@@ -17,6 +17,29 @@ from hlmdp.tasks.compose import COMPOSE_METHODS, Composition, _check_goal, log_c
 from hlmdp.tasks.regions import Regions, as_regions
 
 
+def _check_columns(lm: LMDP, Z: ArrayLike, Q_B: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """``Z`` and ``Q_B`` as float copies with matching columns, finite, ``Z >= 0`` (``ValueError`` if not)."""
+    Z = np.array(Z, dtype=np.float64)
+    Q_B = np.array(Q_B, dtype=np.float64)
+    if Z.ndim != 2 or Z.shape[0] != lm.n_interior:
+        raise ValueError(f"Z must have shape (n_interior={lm.n_interior}, n_tasks), got {Z.shape}")
+    if Q_B.ndim != 2 or Q_B.shape[0] != lm.n_boundary:
+        raise ValueError(f"Q_B must have shape (n_boundary={lm.n_boundary}, n_tasks), got {Q_B.shape}")
+    if Z.shape[1] != Q_B.shape[1]:
+        raise ValueError(f"Z has {Z.shape[1]} tasks (columns) but Q_B has {Q_B.shape[1]}: they must match")
+    if Z.shape[1] == 0:
+        raise ValueError("a task basis needs at least one task (column)")
+    if not (np.all(np.isfinite(Z)) and np.all(np.isfinite(Q_B))):
+        raise ValueError("Z and Q_B must be finite")
+    if np.any(Z < 0):
+        i, j = (int(v) for v in np.argwhere(Z < 0)[0])
+        raise ValueError(
+            f"Z[{i}, {j}] = {Z[i, j]:.3g} is negative; a desirability z = exp(-v) is >= 0 (Eqn 2.11). "
+            f"Clip round-off with np.maximum(Z, 0), or use a non-negative factorisation"
+        )
+    return Z, Q_B
+
+
 def task_basis(lm: LMDP) -> np.ndarray:
     """Interior desirabilities of every singleton-goal task: ``Z = (I - M)^{-1} N``, ``(n_interior, n_boundary)``.
 
@@ -77,26 +100,31 @@ class TaskBasis:
         names: Sequence[str] | None = None,
         log_Z: ArrayLike | None = None,
     ) -> None:
-        Z = np.array(Z, dtype=np.float64)
-        Q_B = np.array(Q_B, dtype=np.float64)
-        if Z.ndim != 2 or Z.shape[0] != lm.n_interior:
-            raise ValueError(f"Z must have shape (n_interior={lm.n_interior}, n_tasks), got {Z.shape}")
-        if Q_B.ndim != 2 or Q_B.shape[0] != lm.n_boundary:
-            raise ValueError(f"Q_B must have shape (n_boundary={lm.n_boundary}, n_tasks), got {Q_B.shape}")
-        if Z.shape[1] != Q_B.shape[1]:
-            raise ValueError(
-                f"Z has {Z.shape[1]} tasks (columns) but Q_B has {Q_B.shape[1]}: they must match"
-            )
-        if Z.shape[1] == 0:
-            raise ValueError("a task basis needs at least one task (column)")
-        if not (np.all(np.isfinite(Z)) and np.all(np.isfinite(Q_B))):
-            raise ValueError("Z and Q_B must be finite")
-        if np.any(Z < 0):
-            i, j = (int(v) for v in np.argwhere(Z < 0)[0])
-            raise ValueError(
-                f"Z[{i}, {j}] = {Z[i, j]:.3g} is negative; a desirability z = exp(-v) is >= 0 (Eqn 2.11). "
-                f"Clip round-off with np.maximum(Z, 0), or use a non-negative factorisation"
-            )
+        self._setup(lm, Z, Q_B, names, log_Z, tasks=True)
+
+    @classmethod
+    def _derived(
+        cls, lm: LMDP, Z: ArrayLike, Q_B: ArrayLike, names: Sequence[str] | None, log_Z: ArrayLike | None
+    ) -> TaskBasis:
+        """A basis whose columns need not be tasks themselves: distilled columns (their implied boundary
+        rewards may be negative, Sec. 3.3) and reweighted tasks (``w q_B`` may exceed 1)."""
+        basis = cls.__new__(cls)
+        basis._setup(lm, Z, Q_B, names, log_Z, tasks=False)
+        return basis
+
+    def _setup(
+        self,
+        lm: LMDP,
+        Z: ArrayLike,
+        Q_B: ArrayLike,
+        names: Sequence[str] | None,
+        log_Z: ArrayLike | None,
+        *,
+        tasks: bool,
+    ) -> None:
+        Z, Q_B = _check_columns(lm, Z, Q_B)
+        if tasks:
+            lm.check_task(Q_B)  # each column a task, as solve takes it: q_B = exp(r_B) in [0, 1]
         if names is not None and len(names) != Z.shape[1]:
             raise ValueError(f"names has {len(names)} entries for {Z.shape[1]} tasks")
         if log_Z is not None:
@@ -114,6 +142,7 @@ class TaskBasis:
         self.Q_B = Q_B
         self.names = list(names) if names is not None else None
         self.meta: dict[str, Any] = {}
+        self._tasks = tasks
         self._lambda_Q: np.ndarray | None = None
 
     def __repr__(self) -> str:
@@ -225,14 +254,17 @@ class TaskBasis:
         D = np.asarray(D, dtype=np.float64)
         if D.ndim != 2:
             raise ValueError(f"D must be (n_interior={lm.n_interior}, k), got shape {D.shape}")
-        return cls(lm, D, implied_boundary_reward(lm, D, method=method))
+        return cls._derived(lm, D, implied_boundary_reward(lm, D, method=method), None, None)
 
     def subset(self, columns: ArrayLike) -> TaskBasis:
-        """The library restricted to some tasks (column indices or a boolean mask)."""
-        cols = np.arange(self.n_tasks)[np.asarray(columns)]
+        """The library restricted to some tasks: column indices (in order, each once) or a boolean mask of
+        ``n_tasks`` entries; at least one task."""
+        cols = _columns(columns, self.n_tasks)
         names = [self.names[i] for i in cols] if self.names is not None else None
         log_Z = self.log_Z[:, cols] if self.log_Z is not None else None
-        return TaskBasis(self.lm, self.Z[:, cols], self.Q_B[:, cols], names=names, log_Z=log_Z)
+        if self._tasks:
+            return TaskBasis(self.lm, self.Z[:, cols], self.Q_B[:, cols], names=names, log_Z=log_Z)
+        return TaskBasis._derived(self.lm, self.Z[:, cols], self.Q_B[:, cols], names, log_Z)
 
     def reweighted(self, weights: ArrayLike) -> TaskBasis:
         """``Z diag(w)``, ``Q_B diag(w)``: the basis for a task distribution (Sec. 3.3, tilde Z).
@@ -247,7 +279,7 @@ class TaskBasis:
             raise ValueError("weights must be finite and non-negative")
         with np.errstate(divide="ignore"):
             log_Z = self.log_Z + np.log(w) if self.log_Z is not None else None
-        return TaskBasis(self.lm, self.Z * w, self.Q_B * w, names=self.names, log_Z=log_Z)
+        return TaskBasis._derived(self.lm, self.Z * w, self.Q_B * w, self.names, log_Z)
 
     # ---------------------------------------------------------------------------------- compose
     @property
@@ -313,3 +345,21 @@ class TaskBasis:
             return Composition(z=None, w=w, error=error, method=method, log_z=log_z)
         z = np.concatenate([self.Z @ w, q_B])
         return Composition(z=z, w=w, error=error, method=method)
+
+
+def _columns(columns: ArrayLike, n_tasks: int) -> np.ndarray:
+    """Validated column indices of :meth:`TaskBasis.subset`."""
+    arr = np.asarray(columns)
+    if arr.dtype == bool:
+        if arr.shape != (n_tasks,):
+            raise ValueError(
+                f"a column mask must have {n_tasks} entries (one per task), got shape {arr.shape}"
+            )
+        arr = np.flatnonzero(arr)
+    elif arr.ndim != 1 or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"columns must be a 1-D list of task indices or a boolean mask, got {columns!r}")
+    if arr.size == 0:
+        raise ValueError("columns selects no task: a task basis needs at least one")
+    if np.any((arr < 0) | (arr >= n_tasks)) or np.unique(arr).size != arr.size:
+        raise ValueError(f"columns must be distinct task indices in 0..{n_tasks - 1}, got {arr.tolist()}")
+    return arr.astype(np.int64)

@@ -103,9 +103,13 @@ def and_chain(
 
 def _chain_starts(lm: LMDP, start: ArrayLike, runs: int, max_steps: int) -> np.ndarray:
     """Validated ``(runs,)`` interior start states of :func:`and_chain` (a copy)."""
-    if runs < 1 or max_steps < 1:
-        raise ValueError(f"runs and max_steps must be >= 1, got runs={runs}, max_steps={max_steps}")
-    s = np.broadcast_to(np.asarray(start), (runs,)).astype(np.int64).copy()
+    for name, v in (("runs", runs), ("max_steps", max_steps)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    s = np.asarray(start)
+    if s.size == 0 or not np.issubdtype(s.dtype, np.integer) or s.shape not in ((), (1,), (runs,)):
+        raise ValueError(f"start must be an interior state index or ({runs},) of them (runs), got {start!r}")
+    s = np.broadcast_to(s, (runs,)).astype(np.int64).copy()
     if np.any((s < 0) | (s >= lm.n_interior)):
         raise ValueError(f"start states must be interior states 0..{lm.n_interior - 1}")
     return s

@@ -49,3 +49,39 @@ def test_goal_valid_forms(rooms):
     np.testing.assert_array_equal(rooms.goal(3), rooms.goal([3]))
     q = rooms.goal(np.array([5, 2]))
     assert np.flatnonzero(q).tolist() == [2, 5]
+
+
+# ------------------------------------------------------------------ no NaN or inf where a number is meant
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -1.0])
+@pytest.mark.parametrize("method", ["power", "inverse_power"])
+def test_iterations_refuse_a_non_finite_or_negative_start(rooms, method, bad):
+    z0 = np.ones(rooms.n_interior)
+    z0[5] = bad
+    with pytest.raises(ValueError, match="z0 must be finite and non-negative"):
+        rooms.solve(rooms.goal(0), method=method, z0=z0)
+
+
+def test_controlled_refuses_log_z_of_plus_infinity(rooms):
+    log_z = rooms.log_solve(rooms.goal(0))
+    assert np.isneginf(log_z).any()  # -inf (z = 0) stays allowed
+    rooms.controlled(log_z, log=True)
+    log_z[3] = np.inf
+    with pytest.raises(ValueError, match=r"log z has NaN or \+inf entries"):
+        rooms.controlled(log_z, log=True)
+
+
+def test_hitting_times_and_stationary_iterations_refuse_nan(rooms):
+    from hlmdp.solvers import hitting_times, stationary_inverse_power, stationary_power
+
+    U = rooms.controlled(rooms.solve(rooms.goal(0))).tocsr()
+    U.data[0] = np.nan
+    with pytest.raises(ValueError, match="U must be finite and non-negative"):
+        hitting_times(U, rooms.n_interior)
+    P = np.full((3, 3), 1 / 3)
+    P[0, 0] = np.nan
+    with pytest.raises(ValueError, match="P must be finite and row-stochastic"):
+        stationary_power(P, np.ones(3), 2)
+    with pytest.raises(ValueError, match=r"delta must be in \(0, 1\)"):
+        stationary_inverse_power(np.full((3, 3), 1 / 3), np.ones(3), 2, delta=float("nan"))
+    with pytest.raises(ValueError, match=r"n_iter must be an integer >= 0, got 2\.5"):
+        stationary_power(np.full((3, 3), 1 / 3), np.ones(3), 2.5)

@@ -77,3 +77,49 @@ def test_augment_alpha_not_positive_finite(rooms, D, alpha):
 def test_augment_alpha_type(rooms, D, alpha):
     with pytest.raises(TypeError, match="alpha must be a number"):
         augment(rooms, D, alpha=alpha)
+
+
+# ------------------------------------------------------------------------ no NaN, no task outside [0, 1]
+@pytest.mark.parametrize(("scale", "match"), [(5.0, "exceeds 1"), (-1.0, "is negative")])
+def test_task_basis_checks_Q_B_as_solve_does(rooms, basis, scale, match):
+    Q_B = np.stack([rooms.goal(0), scale * rooms.goal(1)], axis=1)
+    with pytest.raises(ValueError, match=match) as from_solve:
+        rooms.solve(Q_B)
+    with pytest.raises(ValueError, match=match) as from_basis:
+        TaskBasis(rooms, basis.Z[:, :2], Q_B)
+    assert str(from_basis.value) == str(from_solve.value)
+    # derived bases keep what their definition allows: w q_B above 1, implied rewards of distilled columns
+    assert basis.subset([0, 1]).reweighted([5.0, 1.0]).subset([0]).Q_B.max() == 5.0
+
+
+@pytest.mark.parametrize(
+    ("columns", "match"),
+    [
+        ([], "selects no task"),
+        (np.zeros(104, dtype=bool), "selects no task"),
+        ([0.5], "1-D list of task indices or a boolean mask"),
+        ([104], r"distinct task indices in 0\.\.103"),
+        ([-1], r"distinct task indices in 0\.\.103"),
+        ([3, 3], "distinct task indices"),
+        (np.ones(5, dtype=bool), "mask must have 104 entries"),
+    ],
+)
+def test_subset_needs_at_least_one_valid_column(basis, columns, match):
+    with pytest.raises(ValueError, match=match):
+        basis.subset(columns)
+
+
+def test_reweighted_rejects_non_finite_weights(basis):
+    for bad in (np.nan, np.inf, -1.0):
+        w = np.ones(basis.n_tasks)
+        w[3] = bad
+        with pytest.raises(ValueError, match="weights must be finite and non-negative"):
+            basis.reweighted(w)
+
+
+@pytest.mark.parametrize("start", [2.7, np.array([1.0, 2.0]), "a", []])
+def test_and_chain_takes_integer_start_states_only(basis, start):
+    from hlmdp.tasks import and_chain
+
+    with pytest.raises(ValueError, match="start must be an interior state index"):
+        and_chain(basis, [0, 5], start, runs=2, max_steps=10, seed=0)
