@@ -1,7 +1,10 @@
 """Command line: ``hlmdp experiment``, ``hlmdp demo``, ``hlmdp evaluate`` (and ``hlmdp --version``).
 
-A bad argument, setting, output path or environment variable ends in one line on stderr naming it, and
-exit status 2; every file written is printed.
+Every input is checked before any work starts: a bad argument, setting, output path or environment
+variable (every ``HLMDP_*`` one and ``MUJOCO_GL``, for every subcommand) ends in one line on stderr naming
+it, and exit status 2; every file written is printed. Ctrl-C (SIGINT) and SIGTERM end a command with one
+line, exit status 130 / 143, worker processes ended and no half-written file; an interrupted experiment
+says whether rerunning the same command resumes it.
 
 Subcommands owned by other modules are attached lazily: a module that provides
 ``add_arguments(parser)`` and ``main(args) -> int`` (``hlmdp.mujoco.demo``, ``hlmdp.evaluate``).
@@ -10,21 +13,42 @@ Subcommands owned by other modules are attached lazily: a module that provides
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
+import signal
 import sys
+from collections.abc import Iterator
+from types import FrameType
+from typing import NoReturn
 
 from hlmdp import __version__
-from hlmdp.experiment import SettingsError, find_experiments, run_experiment
+from hlmdp.experiment import Experiment, SettingsError, check_run, find_experiments, run_experiment
 from hlmdp.parallel import Backend, add_backend_arguments
-from hlmdp.utils import output_dir, quiet_progress
+from hlmdp.utils import check_environment, output_dir, quiet_progress
 
-__all__ = ["main"]
+__all__ = ["Terminated", "main"]
 
 _PLUGINS = {
     "demo": ("hlmdp.mujoco.demo", "run a MuJoCo scene end to end (graph, solve, execute, render)"),
     "evaluate": ("hlmdp.evaluate", "evaluate a policy in a registered gymnasium environment"),
 }
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C's ``KeyboardInterrupt`` so that the same cleanup runs
+    (temporary files removed, worker processes ended); the command exits with status 143."""
+
+
+class _UsageError(Exception):
+    """A command line argparse refuses; :func:`main` prints it as one line and returns 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``prog: error: message``) instead of usage and error."""
+
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(f"{self.prog}: error: {message}")
 
 
 def _parse_value(text: str):
@@ -34,10 +58,20 @@ def _parse_value(text: str):
         return text
 
 
+def _overrides(items: list[str] | None) -> dict:
+    overrides = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        overrides[k] = _parse_value(v)
+    return overrides
+
+
 def _experiment(args: argparse.Namespace) -> int:
     try:
         found = find_experiments(args.dir)
-    except ValueError as err:  # a missing or unloadable --dir folder
+    except ValueError as err:  # a missing --dir folder, or a module in it that does not load
         print(f"hlmdp experiment: {err}", file=sys.stderr)
         return 2
     if args.list or not args.ids:
@@ -50,19 +84,13 @@ def _experiment(args: argparse.Namespace) -> int:
     if unknown:
         print(f"unknown experiment(s): {', '.join(unknown)}; try 'hlmdp experiment --list'", file=sys.stderr)
         return 2
-    overrides = {}
-    for item in args.set or []:
-        if "=" not in item:
-            print(f"--set expects key=value, got {item!r}", file=sys.stderr)
-            return 2
-        k, v = item.split("=", 1)
-        overrides[k] = _parse_value(v)
-    try:  # every id's settings, the seeds, the backend and the output folder are checked before any runs
-        for i in ids:
-            found[i].settings(quick=args.quick, overrides=overrides)
+    try:  # every id's settings, seeds and size, the backend and the output folder, before any runs
+        overrides = _overrides(args.set)
         if args.seeds is not None and args.seeds < 1:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
         backend = Backend.from_args(args)
+        for i in ids:
+            check_run(found[i], quick=args.quick, seeds=args.seeds, overrides=overrides, backend=backend)
         out = output_dir(args.out, what="--out folder")
     except (SettingsError, ValueError) as err:
         print(f"hlmdp experiment: {err}", file=sys.stderr)
@@ -77,7 +105,15 @@ def _experiment(args: argparse.Namespace) -> int:
                 overrides=overrides or None,
                 backend=backend,
             )
-        except OSError as err:  # the disk filled up or the folder went away mid-run
+        except KeyboardInterrupt as err:
+            print(f"hlmdp experiment: {i}: {_interrupted(found[i])}", file=sys.stderr)
+            return _status(err)
+        except ConnectionError as err:  # a cluster address that does not answer
+            print(f"hlmdp experiment: {i}: {err}", file=sys.stderr)
+            return 2
+        except (
+            OSError
+        ) as err:  # the disk filled up or the folder went away mid-run (the message names the file)
             print(f"hlmdp experiment: {i}: cannot write its results: {err}", file=sys.stderr)
             return 2
         written = [out / f"{i}.json"] + ([out / f"{i}.png"] if found[i].plot is not None else [])
@@ -85,8 +121,18 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupted(exp: Experiment) -> str:
+    if exp.run_seed is not None:  # finished seeds are kept in <out>/.cells and skipped on the next run
+        return "interrupted; rerun the same command to resume"
+    return "interrupted; nothing was written for it (it has no per-seed form, so a rerun starts it again)"
+
+
+def _status(err: KeyboardInterrupt) -> int:
+    return 128 + (signal.SIGTERM if isinstance(err, Terminated) else signal.SIGINT)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="hlmdp", description="Hierarchical multitask LMDPs: experiments, MuJoCo demos, evaluation."
     )
     p.add_argument("--version", action="version", version=f"hlmdp {__version__}")
@@ -122,7 +168,44 @@ def _unavailable(name: str, err: Exception) -> int:
     return 2
 
 
+def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _signals() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` in the main thread while a command runs (Ctrl-C already raises
+    ``KeyboardInterrupt``), so both unwind through the same cleanup."""
+    try:
+        old = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals to the caller
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    with quiet_progress(getattr(args, "quiet", None)):  # --quiet silences every progress bar of the command
-        return int(args.func(args) or 0)
+    """Run one ``hlmdp`` command; returns its exit status (2 for a bad input, 130 / 143 when interrupted)."""
+    try:  # before argparse imports the subcommands' modules, which read MUJOCO_GL when they load
+        unknown = check_environment()
+    except ValueError as err:
+        print(f"hlmdp: {err}", file=sys.stderr)
+        return 2
+    for name in unknown:
+        print(f"hlmdp: note: ignoring unknown environment variable {name}", file=sys.stderr)
+    words = sys.argv[1:] if argv is None else argv
+    prog = " ".join(["hlmdp", *words[:1]]) if words[:1] and not words[0].startswith("-") else "hlmdp"
+    with _signals():
+        try:
+            args = build_parser().parse_args(argv)
+            with quiet_progress(getattr(args, "quiet", None)):  # --quiet silences every progress bar
+                return int(args.func(args) or 0)
+        except _UsageError as err:
+            print(err, file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as err:
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return _status(err)

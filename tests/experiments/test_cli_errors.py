@@ -119,3 +119,105 @@ def test_demo_prints_every_file_written(capsys, tmp_path):
     ]
     on_disk = sorted(str(p) for p in tmp_path.iterdir())
     assert sorted(wrote) == on_disk and str(tmp_path / "summary.json") in wrote and len(wrote) > 1
+
+
+# ----------------------------------------------------------------- every flag and setting, before any work
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["fig4_3", "--set", "size=-1"], r"fig4_3: size must be an int >= 2, got -1"),
+        (["fig4_3", "--set", "n_matrices=0"], r"fig4_3: n_matrices must be an int >= 1, got 0"),
+        (["fig4_3", "--set", "delta=NaN"], r"fig4_3: delta must be a finite number in \(0, 1\), got nan"),
+        (["fig4_3", "--set", "delta=Infinity"], r"delta must be a finite number in \(0, 1\), got inf"),
+        (["fig4_3", "--set", "n_iter=2.7"], r"n_iter must be an int, got 2\.7"),
+        (["fig3_3", "--set", "runs=0"], r"fig3_3: runs must be an int >= 1, got 0"),
+        (["fig3_3", "--set", "epochs=-5"], r"fig3_3: epochs must be an int >= 1, got -5"),
+        (
+            ["fig3_3", "--set", "tasks=[]"],
+            r"fig3_3: tasks must be a list of .* with at least 1 entry, got \[\]",
+        ),
+        (["fig3_3", "--set", "alpha0=0"], r"alpha0 must be a finite number in \(0, 1\], got 0"),
+        (
+            ["fig3_6", "--set", "cluster_rtol=[0.1, 2]"],
+            r"cluster_rtol\[1\] must be a finite number in \(0, 1\)",
+        ),
+        (["fig4_3", "--seeds", "100000000"], r"fig4_3 with 100000000 seed\(s\) needs about .* more than the"),
+        (["fig3_3", "--seeds", "100000000000000000000"], r"needs about .* use fewer --seeds"),
+        (["fig4_3", "--set", "size=1000000"], r"fig4_3 with 1 seed\(s\) needs about .* PB of memory"),
+        (["fig4_3", "--seeds", "2.5"], r"argument --seeds: invalid int value: '2.5'"),
+        (["fig3_3", "--workers", "2"], r"workers does nothing on the serial backend"),
+        (["fig3_3", "--backend", "process", "--address", "tcp://h:1"], r"address is for ray and dask"),
+        (
+            ["fig3_3", "--backend", "process", "--workers", "100000"],
+            r"workers=100000 is more than this machine",
+        ),
+        (["fig3_1", "--backend", "process"], r"fig3_1 has no per-seed form"),
+        (["fig3_1", "--out", ""], r"--out folder is empty"),
+        (["fig3_1", "--out", "x" * 300], r"--out folder has a component of 300 bytes"),
+    ],
+)
+def test_every_flag_and_setting_is_checked_before_work(capsys, tmp_path, argv, match):
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "out")]
+    _one_line_error(capsys, ["experiment", *argv, "--quick", *out], match)
+    assert not (tmp_path / "out").exists()  # refused before the output folder was even made
+
+
+@pytest.mark.parametrize(
+    ("var", "value", "match"),
+    [
+        ("HLMDP_THREADS", "abc", r"HLMDP_THREADS must be a positive integer, got 'abc'"),
+        ("HLMDP_THREADS", "100000", r"HLMDP_THREADS=100000 is more than this machine runs"),
+        ("HLMDP_LOCK_TIMEOUT", "abc", r"HLMDP_LOCK_TIMEOUT must be a number of seconds >= 0, got 'abc'"),
+        ("HLMDP_LOCK_TIMEOUT", "nan", r"HLMDP_LOCK_TIMEOUT must be a number of seconds >= 0, got 'nan'"),
+        ("HLMDP_CACHE", "FILE", r"\(HLMDP_CACHE\) is a file; set HLMDP_CACHE to a folder"),
+        ("HLMDP_EXPERIMENTS", "MISSING", r"\(HLMDP_EXPERIMENTS\) does not exist"),
+        ("HLMDP_QUIET", "yes", r"HLMDP_QUIET must be 1 \(quiet\) or 0, got 'yes'"),
+        ("MUJOCO_GL", "garbage", r"MUJOCO_GL must be osmesa, egl or glfw .*got 'garbage'"),
+    ],
+)
+@pytest.mark.parametrize(
+    "command", [["experiment", "fig3_1", "--quick"], DEMO, ["evaluate", "hlmdp/FourRooms-v0"]]
+)
+def test_every_environment_variable_is_checked_for_every_command(
+    capsys, tmp_path, a_file, monkeypatch, var, value, match, command
+):
+    monkeypatch.setenv(var, {"FILE": str(a_file), "MISSING": str(tmp_path / "nope")}.get(value, value))
+    _one_line_error(
+        capsys, [*command, "--out" if command[0] != "evaluate" else "--json", str(tmp_path / "o")], match
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_unknown_hlmdp_variables_are_noted(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("HLMDP_THREAD", "1")  # a typo of HLMDP_THREADS
+    assert main(["experiment", "--list"]) == 0
+    assert "hlmdp: note: ignoring unknown environment variable HLMDP_THREAD" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("source", "match"),
+    [
+        ("def broken(:\n", r"bad\.py does not load: SyntaxError: .*\(line 1\)"),
+        ("import no_such_module_hlmdp\n", r"bad\.py does not load: ModuleNotFoundError: No module named"),
+        ("raise RuntimeError('boom')\n", r"bad\.py does not load: RuntimeError: boom"),
+        ("EXPERIMENT = 3\n", r"bad\.py: EXPERIMENT must be an Experiment"),
+    ],
+)
+def test_a_broken_module_under_dir_is_one_line(capsys, tmp_path, source, match):
+    d = tmp_path / "broken_exps"
+    d.mkdir()
+    (d / "bad.py").write_text(source)
+    _one_line_error(capsys, ["experiment", "--dir", str(d), "--list"], match)
+
+
+def test_a_cluster_address_that_does_not_answer_is_a_connection_error(capsys, tmp_path, monkeypatch):
+    pytest.importorskip("dask.distributed")
+    from hlmdp import parallel
+
+    monkeypatch.setattr(parallel, "DASK_CONNECT_TIMEOUT", 1.0)
+    argv = ["experiment", "fig3_3", "--quick", "--out", str(tmp_path), "--backend", "dask"]
+    _one_line_error(
+        capsys,
+        [*argv, "--address", "tcp://127.0.0.1:9"],
+        r"cannot connect to the dask cluster at tcp://127.0.0.1:9",
+    )
