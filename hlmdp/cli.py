@@ -14,30 +14,27 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import importlib
 import json
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import NoReturn
 
-from hlmdp import __version__
+from hlmdp import __version__, parallel
+from hlmdp.environment import check_environment
 from hlmdp.experiment import Experiment, SettingsError, check_run, find_experiments, run_experiment
-from hlmdp.parallel import Backend, add_backend_arguments
-from hlmdp.utils import check_environment, output_dir, quiet_progress
+from hlmdp.parallel import Backend, Terminated, add_backend_arguments
+from hlmdp.utils import PathError, output_dir, output_file, quiet_progress
 
-__all__ = ["Terminated", "main"]
+__all__ = ["main"]
 
 _PLUGINS = {
     "demo": ("hlmdp.mujoco.demo", "run a MuJoCo scene end to end (graph, solve, execute, render)"),
     "evaluate": ("hlmdp.evaluate", "evaluate a policy in a registered gymnasium environment"),
 }
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread like Ctrl-C's ``KeyboardInterrupt`` so that the same cleanup runs
-    (temporary files removed, worker processes ended); the command exits with status 143."""
 
 
 class _UsageError(Exception):
@@ -92,6 +89,9 @@ def _experiment(args: argparse.Namespace) -> int:
         for i in ids:
             check_run(found[i], quick=args.quick, seeds=args.seeds, overrides=overrides, backend=backend)
         out = output_dir(args.out, what="--out folder")
+        for i in ids:  # the record and figure paths too: nothing is written through a link or onto a device
+            for name in [f"{i}.json"] + ([f"{i}.png"] if found[i].plot is not None else []):
+                output_file(out / name, what="output file")
     except (SettingsError, ValueError) as err:
         print(f"hlmdp experiment: {err}", file=sys.stderr)
         return 2
@@ -108,7 +108,7 @@ def _experiment(args: argparse.Namespace) -> int:
         except KeyboardInterrupt as err:
             print(f"hlmdp experiment: {i}: {_interrupted(found[i])}", file=sys.stderr)
             return _status(err)
-        except ConnectionError as err:  # a cluster address that does not answer
+        except (ConnectionError, PathError) as err:  # a cluster that does not answer, an output path replaced
             print(f"hlmdp experiment: {i}: {err}", file=sys.stderr)
             return 2
         except (
@@ -127,8 +127,10 @@ def _interrupted(exp: Experiment) -> str:
     return "interrupted; nothing was written for it (it has no per-seed form, so a rerun starts it again)"
 
 
-def _status(err: KeyboardInterrupt) -> int:
-    return 128 + (signal.SIGTERM if isinstance(err, Terminated) else signal.SIGINT)
+def _status(err: KeyboardInterrupt | None = None) -> int:
+    """128 + the signal: 143 for SIGTERM, 130 for Ctrl-C."""
+    term = isinstance(err, Terminated) or (err is None and parallel.stop_requested() == signal.SIGTERM)
+    return 128 + (signal.SIGTERM if term else signal.SIGINT)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -168,23 +170,40 @@ def _unavailable(name: str, err: Exception) -> int:
     return 2
 
 
-def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
-    raise Terminated
+def _stop(signum: int, frame: FrameType | None) -> NoReturn:
+    parallel.request_stop(signum)  # noted too, in case the exception is lost in a finaliser
+    raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
 
 @contextlib.contextmanager
 def _signals() -> Iterator[None]:
-    """SIGTERM raises :class:`Terminated` in the main thread while a command runs (Ctrl-C already raises
-    ``KeyboardInterrupt``), so both unwind through the same cleanup."""
+    """While a command runs, SIGTERM raises :class:`~hlmdp.parallel.Terminated` in the main thread and
+    Ctrl-C ``KeyboardInterrupt`` (unless SIGINT is ignored, as in a shell's background job), so both
+    unwind through the same cleanup."""
+    parallel.reset_stop()
     try:
-        old = signal.signal(signal.SIGTERM, _raise_terminated)
+        old = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+        signal.signal(signal.SIGTERM, _stop)
+        if old[signal.SIGINT] is not signal.SIG_IGN:
+            signal.signal(signal.SIGINT, _stop)
     except ValueError:  # not the main thread: leave signals to the caller
         yield
         return
+    hook = sys.unraisablehook
+    sys.unraisablehook = functools.partial(_unraisable, hook)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        sys.unraisablehook = hook
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def _unraisable(hook: Callable[[object], None], info: object) -> None:
+    """A stop raised inside a finaliser cannot propagate (it is re-raised from the work loop instead):
+    leave it unprinted; anything else goes to the usual hook."""
+    if not isinstance(getattr(info, "exc_value", None), KeyboardInterrupt):
+        hook(info)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -202,7 +221,11 @@ def main(argv: list[str] | None = None) -> int:
         try:
             args = build_parser().parse_args(argv)
             with quiet_progress(getattr(args, "quiet", None)):  # --quiet silences every progress bar
-                return int(args.func(args) or 0)
+                status = int(args.func(args) or 0)
+            if parallel.stop_requested() is not None and status not in (130, 143):  # its exception was lost
+                print(f"{prog}: interrupted", file=sys.stderr)
+                return _status()
+            return status
         except _UsageError as err:
             print(err, file=sys.stderr)
             return 2

@@ -45,15 +45,49 @@ __all__ = [
     "BACKENDS",
     "Backend",
     "CellWarning",
+    "Terminated",
     "add_backend_arguments",
     "init_ray",
     "map",
+    "request_stop",
+    "reset_stop",
+    "stop_requested",
     "sweep",
 ]
 
 BACKENDS = ("serial", "process", "ray", "dask")
 DASK_CONNECT_TIMEOUT = 10.0  # seconds to reach a dask scheduler at an address before giving up
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "HLMDP_THREADS")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C's ``KeyboardInterrupt`` (by :mod:`hlmdp.cli`), so the
+    same cleanup runs: temporary files removed, worker processes ended."""
+
+
+_STOPS: list[int] = []  # signals that asked the running command to stop (noted by hlmdp.cli's handlers)
+
+
+def request_stop(signum: int) -> None:
+    """Note that ``signum`` (SIGINT or SIGTERM) asked the work to stop; the handler then raises."""
+    _STOPS.append(int(signum))
+
+
+def reset_stop() -> None:
+    """Forget earlier stop requests (a new command starts)."""
+    _STOPS.clear()
+
+
+def stop_requested() -> int | None:
+    """The signal that asked the work to stop, if any (:func:`request_stop`)."""
+    return _STOPS[-1] if _STOPS else None
+
+
+def _check_stop() -> None:
+    """Raise again a stop whose exception was lost: a signal handler that raises while a ``__del__`` or a
+    weakref callback runs has its exception printed and dropped, and the work would go on."""
+    if _STOPS:
+        raise Terminated if _STOPS[-1] == signal.SIGTERM else KeyboardInterrupt
 
 
 def _process_worker() -> None:
@@ -183,6 +217,7 @@ def map(
     bar = progress(total=len(items), desc=desc or getattr(fn, "__name__", "map"))
 
     def done(i: int, r: R) -> None:
+        _check_stop()
         out[i] = r
         if on_result is not None:
             on_result(i, r)

@@ -12,7 +12,7 @@ import platform
 import stat
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator
 from importlib import metadata
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
@@ -25,20 +25,22 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
+    "PathError",
     "as_generator",
     "atomic_path",
     "available_memory",
     "check_count",
-    "check_environment",
     "check_path",
     "check_regular",
     "ensure_gl_backend",
+    "file_kind",
     "file_mode",
     "max_workers",
     "mujoco_threads",
     "open_regular",
     "output_dir",
     "output_file",
+    "parse_threads",
     "progress",
     "quiet_default",
     "quiet_progress",
@@ -123,6 +125,11 @@ def _umask() -> int:
     return mask
 
 
+class PathError(ValueError):
+    """A path hlmdp does not write to or cannot use (empty, too long, a link, a device, a FIFO, a folder where a
+    file goes, not writable); the message names it."""
+
+
 NAME_MAX = 255  # bytes in one path component (Linux, macOS and Windows filesystems alike)
 PATH_MAX = 4096  # bytes in a whole path (Linux)
 
@@ -137,7 +144,8 @@ _KINDS = (
 )
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a ``st_mode`` is, for messages: ``"a symbolic link"``, ``"a FIFO (named pipe)"``, ..."""
     return next((name for test, name in _KINDS if test(mode)), "not a regular file")
 
 
@@ -148,15 +156,15 @@ def check_path(path: str | os.PathLike, what: str = "path") -> Path:
     if isinstance(text, bytes):
         text = os.fsdecode(text)
     if not text:
-        raise ValueError(f"{what} is empty; give a path ('.' for the current folder)")
+        raise PathError(f"{what} is empty; give a path ('.' for the current folder)")
     if "\0" in text:
-        raise ValueError(f"{what} {text!r} contains a NUL character")
+        raise PathError(f"{what} {text!r} contains a NUL character")
     raw = os.fsencode(text)
     if len(raw) > PATH_MAX:
-        raise ValueError(f"{what} is {len(raw)} bytes long; paths are limited to {PATH_MAX} bytes")
+        raise PathError(f"{what} is {len(raw)} bytes long; paths are limited to {PATH_MAX} bytes")
     for part in Path(text).parts:
         if len(os.fsencode(part)) > NAME_MAX:
-            raise ValueError(
+            raise PathError(
                 f"{what} has a component of {len(os.fsencode(part))} bytes ({part[:40]}...); a file or folder "
                 f"name is limited to {NAME_MAX} bytes"
             )
@@ -175,10 +183,10 @@ def check_regular(path: str | os.PathLike, what: str = "output file") -> Path:
     ):  # nothing there (a file in the way is its folder's problem)
         return p
     except OSError as err:
-        raise ValueError(f"cannot check {what} {str(p)!r}: {err.strerror or err}") from None
+        raise PathError(f"cannot check {what} {str(p)!r}: {err.strerror or err}") from None
     if not stat.S_ISREG(mode):
-        raise ValueError(
-            f"{what} {str(p)!r} is {_kind(mode)}, not a regular file; hlmdp does not write through it "
+        raise PathError(
+            f"{what} {str(p)!r} is {file_kind(mode)}, not a regular file; hlmdp does not write through it "
             f"(remove it or choose another path)"
         )
     return p
@@ -243,14 +251,14 @@ def open_regular(path: str | os.PathLike, mode: str = "a+", *, what: str = "file
         "w+": os.O_RDWR | os.O_CREAT,
     }
     if base not in flags or mode.count("b") > 1:
-        raise ValueError(f"mode must be one of {', '.join(flags)} (optionally with 'b'), got {mode!r}")
+        raise PathError(f"mode must be one of {', '.join(flags)} (optionally with 'b'), got {mode!r}")
     p = check_path(path, what)
     nofollow = getattr(os, "O_NOFOLLOW", 0)
     try:
         fd = os.open(p, flags[base] | nofollow | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0), 0o666)
     except OSError as err:
         if os.path.islink(p):
-            raise ValueError(
+            raise PathError(
                 f"{what} {str(p)!r} is a symbolic link; hlmdp does not follow it (remove it)"
             ) from None
         if err.errno in (errno.ENXIO, errno.EISDIR):  # a FIFO without a reader, a folder
@@ -259,8 +267,8 @@ def open_regular(path: str | os.PathLike, mode: str = "a+", *, what: str = "file
     st = os.fstat(fd)
     if not stat.S_ISREG(st.st_mode):
         os.close(fd)
-        raise ValueError(
-            f"{what} {str(p)!r} is {_kind(st.st_mode)}, not a regular file; hlmdp does not use it"
+        raise PathError(
+            f"{what} {str(p)!r} is {file_kind(st.st_mode)}, not a regular file; hlmdp does not use it"
         )
     os.set_blocking(fd, True)
     if base.startswith("w"):
@@ -273,19 +281,19 @@ def output_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
     other than a folder (a link to a folder is a folder), or not writable."""
     p = check_path(path, what)
     if p.exists() and not p.is_dir():
-        raise ValueError(
-            f"{what} {str(p)!r} is {_kind(os.stat(p).st_mode)}, not a folder; choose another path"
+        raise PathError(
+            f"{what} {str(p)!r} is {file_kind(os.stat(p).st_mode)}, not a folder; choose another path"
         )
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise ValueError(f"cannot create {what} {str(p)!r}: {err.strerror or err}") from None
+        raise PathError(f"cannot create {what} {str(p)!r}: {err.strerror or err}") from None
     try:  # a real write, not os.access: root passes access checks on read-only filesystems
         fd, probe = tempfile.mkstemp(prefix=".hlmdp-probe.", dir=p)
         os.close(fd)
         os.unlink(probe)
     except OSError as err:
-        raise ValueError(f"{what} {str(p)!r} is not writable: {err.strerror or err}") from None
+        raise PathError(f"{what} {str(p)!r} is not writable: {err.strerror or err}") from None
     return p
 
 
@@ -293,11 +301,11 @@ def output_file(path: str | os.PathLike, what: str = "output file") -> Path:
     """Check that the file ``path`` can be written (its folder is created): absent or a regular file
     (:func:`check_regular`) in a writable folder; ``ValueError`` naming it if not."""
     if check_path(path, what).is_dir():
-        raise ValueError(f"{what} {str(path)!r} is a folder; give a file path")
+        raise PathError(f"{what} {str(path)!r} is a folder; give a file path")
     p = check_regular(path, what)
     output_dir(p.parent, what=f"folder of the {what}")
     if p.exists() and not os.access(p, os.W_OK):
-        raise ValueError(f"{what} {str(p)!r} is not writable; choose another path")
+        raise PathError(f"{what} {str(p)!r} is not writable; choose another path")
     return p
 
 
@@ -402,11 +410,12 @@ def mujoco_threads(default: int = 2) -> int:
     ``1..``:func:`max_workers`."""
     env = os.environ.get("HLMDP_THREADS")
     if env:
-        return _threads(env)
+        return parse_threads(env)
     return max(1, min(default, os.cpu_count() or 1))
 
 
-def _threads(text: str) -> int:
+def parse_threads(text: str) -> int:
+    """The value of ``$HLMDP_THREADS``: an integer in ``1..``:func:`max_workers`, else ``ValueError``."""
     try:
         n = int(text)
     except ValueError:
@@ -419,80 +428,3 @@ def _threads(text: str) -> int:
             f"(4 per CPU, at least 32)"
         )
     return n
-
-
-def _seconds(text: str) -> float:  # HLMDP_LOCK_TIMEOUT: seconds >= 0 (inf: wait for ever)
-    try:
-        value = float(text)
-    except ValueError:
-        value = -1.0
-    if not value >= 0:  # also NaN
-        raise ValueError(f"HLMDP_LOCK_TIMEOUT must be a number of seconds >= 0, got {text!r}")
-    return value
-
-
-def _folder(name: str, text: str, what: str, *, exists: bool) -> Path:
-    p = check_path(Path(text).expanduser(), name)
-    if p.exists() and not p.is_dir():
-        mode = os.stat(p).st_mode
-        kind = "a file" if stat.S_ISREG(mode) else _kind(mode)
-        raise ValueError(f"the {what} {str(p)!r} ({name}) is {kind}; set {name} to a folder")
-    if exists and not p.is_dir():
-        raise ValueError(f"the {what} {str(p)!r} ({name}) does not exist; set {name} to a folder")
-    return p
-
-
-def _quiet_flag(text: str) -> str:
-    if text not in ("", "0", "1"):
-        raise ValueError(f"HLMDP_QUIET must be 1 (quiet) or 0, got {text!r}")
-    return text
-
-
-# MUJOCO_GL values both MuJoCo and dm_control accept (the backend of their renderers, or none).
-MUJOCO_GL_VALUES = (
-    "osmesa",
-    "egl",
-    "glfw",
-    "on",
-    "enable",
-    "enabled",
-    "true",
-    "1",
-    "",
-    "off",
-    "disable",
-    "disabled",
-    "false",
-    "0",
-)
-
-
-def _gl(text: str) -> str:
-    if text not in MUJOCO_GL_VALUES:
-        raise ValueError(
-            f"MUJOCO_GL must be osmesa, egl or glfw (or off to disable rendering), got {text!r}; unset it to let "
-            f"hlmdp choose"
-        )
-    return text
-
-
-# Every environment variable hlmdp reads, with the check of its value.
-ENVIRONMENT = {
-    "HLMDP_CACHE": lambda v: _folder("HLMDP_CACHE", v, "graph cache folder", exists=False),
-    "HLMDP_EXPERIMENTS": lambda v: _folder("HLMDP_EXPERIMENTS", v, "experiments folder", exists=True),
-    "HLMDP_LOCK_TIMEOUT": _seconds,
-    "HLMDP_QUIET": _quiet_flag,
-    "HLMDP_THREADS": _threads,
-    "MUJOCO_GL": _gl,
-}
-
-
-def check_environment(environ: Mapping[str, str] | None = None) -> list[str]:
-    """Check every ``HLMDP_*`` variable and ``MUJOCO_GL`` (:data:`ENVIRONMENT`) before any work: the first bad
-    value raises ``ValueError`` naming it, the value and what is allowed. Returns the names of unknown
-    ``HLMDP_*`` variables (a typo such as ``HLMDP_THREAD``), which hlmdp ignores."""
-    env = os.environ if environ is None else environ
-    for name, check in ENVIRONMENT.items():
-        if name in env and (env[name] or name in ("MUJOCO_GL", "HLMDP_QUIET")):
-            check(env[name])
-    return sorted(k for k in env if k.startswith("HLMDP_") and k not in ENVIRONMENT)

@@ -1,5 +1,6 @@
 """Every bad command line ends in one line on stderr and exit status 2 (no traceback)."""
 
+import os
 import re
 
 import pytest
@@ -221,3 +222,21 @@ def test_a_cluster_address_that_does_not_answer_is_a_connection_error(capsys, tm
         [*argv, "--address", "tcp://127.0.0.1:9"],
         r"cannot connect to the dask cluster at tcp://127.0.0.1:9",
     )
+
+
+@pytest.mark.parametrize("kind", ["link", "fifo"])
+def test_a_link_or_fifo_at_an_output_file_is_refused_before_the_run(capsys, tmp_path, kind):
+    out = tmp_path / "out"
+    out.mkdir()
+    target = tmp_path / "target.txt"
+    target.write_text("keep me")
+    if kind == "link":
+        os.symlink(target, out / "fig3_1.json")
+    else:
+        os.mkfifo(out / "fig3_1.json")
+    _one_line_error(
+        capsys,
+        ["experiment", "fig3_1", "--quick", "--out", str(out)],
+        rf"^hlmdp experiment: output file '.*fig3_1\.json' is a {'symbolic link' if kind == 'link' else 'FIFO'}",
+    )
+    assert target.read_text() == "keep me" and not (out / "fig3_1.png").exists()

@@ -12,7 +12,7 @@ import pytest
 
 SLOW = textwrap.dedent(
     """
-    import os, pathlib, time
+    import os, pathlib, signal, time
     from hlmdp.experiment import Experiment
 
     LOG = pathlib.Path(os.environ["SLOW_LOG"])
@@ -32,9 +32,22 @@ SLOW = textwrap.dedent(
         time.sleep(120)
         return {}
 
+    class Finaliser:  # SIGTERM arrives while a finaliser runs: the handler's exception is lost there
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.2)
+
+    def run_seed_swallowed(config, seed):
+        (LOG / f"swallow{seed}").write_text("")
+        if seed == 0:
+            obj = Finaliser()
+            del obj
+        return {"x": seed}
+
     EXPERIMENTS = [
         Experiment(id="slow", title="t", run_seed=run_seed, combine=combine, config={"seeds": 4}),
         Experiment(id="whole", title="t", run=run, config={"seeds": 1}),
+        Experiment(id="swallow", title="t", run_seed=run_seed_swallowed, combine=combine, config={"seeds": 3}),
     ]
     """
 )
@@ -156,3 +169,14 @@ def test_other_commands_get_the_same_handler(tmp_path, sig, status):
     assert p.returncode == status, err
     assert err.strip() == "hlmdp evaluate: interrupted"
     assert not (tmp_path / "r.json").exists()
+
+
+def test_a_signal_whose_exception_a_finaliser_swallowed_still_stops_the_run(slow, tmp_path):
+    d, log, env = slow
+    r = subprocess.run(
+        [sys.executable, "-m", "hlmdp", "experiment", "swallow", "--dir", str(d), "--out", str(tmp_path / "o")],
+        env=env, capture_output=True, text=True, preexec_fn=_foreground, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 143, r.stderr
+    assert r.stderr.strip() == "hlmdp experiment: swallow: interrupted; rerun the same command to resume"
+    assert (log / "swallow0").exists() and not (log / "swallow1").exists()  # stopped after the first seed
