@@ -2,7 +2,7 @@
 
 :class:`MPPIPolicy` is model-predictive path integral control (Williams et al., "Information theoretic MPC
 for model-based reinforcement learning", ICRA 2017) with the same model access as the LMDP's greedy
-executor (:func:`hlmdp.mujoco.execute.choose_controls`): its own copy of the ``MjModel``, the state rebuilt
+executor (:func:`hlmdp.mujoco.executors.choose_controls`): its own copy of the ``MjModel``, the state rebuilt
 from the observation (``qpos``, ``qvel``), and candidate control sequences rolled out from it. At every env
 step it
 
@@ -30,14 +30,17 @@ import copy
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 from mujoco import rollout
 
+from hlmdp.envs.descriptions import MuJoCoTask
+from hlmdp.envs.dm_control_env import DMControlEnv
 from hlmdp.mujoco.scenes import fingertip
-from hlmdp.utils import as_generator
+from hlmdp.policies import Observation, Policy, as_policy
+from hlmdp.utils import as_generator, check_count
 
 __all__ = ["MPPIPolicy", "TaskReward", "episode_returns", "seconds_per_step"]
 
@@ -81,17 +84,19 @@ class TaskReward:
         if not self.shaping >= 0:
             raise ValueError(f"shaping must be >= 0, got {self.shaping!r}")
 
-    def position(self, model: Any, qpos: np.ndarray) -> np.ndarray:
+    def position(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
         """``(E, 2)`` world (x, y) of the effector (reacher fingertip, point mass) for ``(E, nq)`` ``qpos``."""
         if self.domain == "reacher":
             return fingertip(model, qpos)
         return np.asarray(qpos, dtype=np.float64)[:, :2]
 
-    def distance(self, model: Any, qpos: np.ndarray, target: np.ndarray) -> np.ndarray:
+    def distance(self, model: mujoco.MjModel, qpos: np.ndarray, target: np.ndarray) -> np.ndarray:
         """``(E,)`` effector-to-target distance."""
         return np.linalg.norm(self.position(model, qpos) - np.asarray(target, dtype=np.float64), axis=1)
 
-    def task(self, model: Any, qpos: np.ndarray, ctrl: np.ndarray, target: np.ndarray) -> np.ndarray:
+    def task(
+        self, model: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray, target: np.ndarray
+    ) -> np.ndarray:
         """``(E,)`` the suite's own reward of states ``qpos`` ``(E, nq)`` reached under ``ctrl`` ``(E, nu)``."""
         d = self.distance(model, qpos, target)
         if self.domain == "reacher":
@@ -100,7 +105,9 @@ class TaskReward:
         small = np.clip(1.0 - np.asarray(ctrl, dtype=np.float64) ** 2, 0.0, 1.0).mean(axis=1)
         return near * (4.0 + small) / 5.0
 
-    def score(self, model: Any, qpos: np.ndarray, ctrl: np.ndarray, target: np.ndarray) -> np.ndarray:
+    def score(
+        self, model: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray, target: np.ndarray
+    ) -> np.ndarray:
         """``(E,)`` the planning score: task reward minus ``shaping * distance``."""
         r = self.task(model, qpos, ctrl, target)
         if self.shaping:
@@ -108,25 +115,24 @@ class TaskReward:
         return r
 
     @classmethod
-    def of_env(cls, env: Any, *, shaping: float = 0.0) -> TaskReward:
-        """The reward of a :class:`hlmdp.envs.dm_control_env.DMControlEnv` task (its target sizes)."""
-        u = env.unwrapped
-        domain = getattr(u, "domain", None)
-        if domain not in _DOMAINS:
-            raise ValueError(f"TaskReward supports dm_control's {_DOMAINS} envs, got {type(u).__name__}")
-        if domain == "reacher":
-            return cls("reacher", u.reward_bound, None, shaping)
-        xy = u.physics.named.model.geom_pos["target", :2]  # the mass's qpos frame (a fixed target)
-        return cls("point_mass", u.reward_bound, (float(xy[0]), float(xy[1])), shaping)
+    def of_env(cls, env: gym.Env, *, shaping: float = 0.0) -> TaskReward:
+        """The reward of a :class:`hlmdp.envs.dm_control_env.DMControlEnv` task (its target sizes), from the
+        env's task description (:class:`hlmdp.envs.descriptions.MuJoCoTask`)."""
+        task = _dm_control_task(env)
+        if task.region is None:  # reacher: the target is read from each observation
+            return cls("reacher", task.radius, None, shaping)
+        return cls("point_mass", task.region.radius, task.region.pos, shaping)
 
 
-def _check_int(name: str, v: Any, least: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
-        raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
-    return int(v)
+def _dm_control_task(env: gym.Env) -> MuJoCoTask:
+    """The task description of a dm_control reacher or point_mass env; ``ValueError`` for another env."""
+    base = env.unwrapped
+    if not isinstance(base, DMControlEnv) or base.domain not in _DOMAINS:
+        raise ValueError(f"TaskReward supports dm_control's {_DOMAINS} envs, got {type(base).__name__}")
+    return base.task_description()
 
 
-class MPPIPolicy:
+class MPPIPolicy(Policy):
     """Sampling MPC (MPPI, random shooting at ``temperature=0``) on the task's own simulator model.
 
     Args:
@@ -146,7 +152,7 @@ class MPPIPolicy:
 
     def __init__(
         self,
-        model: Any,
+        model: mujoco.MjModel,
         reward: TaskReward,
         *,
         horizon: int = 20,
@@ -159,10 +165,10 @@ class MPPIPolicy:
     ) -> None:
         if not isinstance(reward, TaskReward):
             raise TypeError(f"reward must be a TaskReward, got {type(reward).__name__}")
-        self.horizon = _check_int("horizon", horizon, 1)
-        self.samples = _check_int("samples", samples, 1)
-        self.iterations = _check_int("iterations", iterations, 1)
-        nthread = _check_int("nthread", nthread, 0)
+        self.horizon = check_count("horizon", horizon, 1)
+        self.samples = check_count("samples", samples, 1)
+        self.iterations = check_count("iterations", iterations, 1)
+        nthread = check_count("nthread", nthread, 0)
         if not noise > 0:
             raise ValueError(f"noise must be > 0, got {noise!r}")
         if not temperature >= 0:
@@ -189,7 +195,14 @@ class MPPIPolicy:
         self.new_episode()
 
     @classmethod
-    def for_env(cls, env: Any, *, shaping: float = 0.1, seed: Any = None, **kw: Any) -> MPPIPolicy:
+    def for_env(
+        cls,
+        env: gym.Env,
+        *,
+        shaping: float = 0.1,
+        seed: int | np.random.Generator | None = None,
+        **kw: int | float,
+    ) -> MPPIPolicy:
         """The policy of a :class:`~hlmdp.envs.dm_control_env.DMControlEnv` (``obs_layout="hlmdp"``).
 
         Args:
@@ -198,13 +211,14 @@ class MPPIPolicy:
             seed: the policy's random stream.
             **kw: :class:`MPPIPolicy` settings (``horizon``, ``samples``, ``noise``, ...).
         """
-        u = env.unwrapped
-        if getattr(u, "obs_layout", None) != "hlmdp":
-            raise ValueError("MPPIPolicy.for_env needs a DMControlEnv with obs_layout='hlmdp'")
-        phys = u.physics
-        if abs(u.control_timestep - phys.model.opt.timestep) > 1e-9:
-            raise ValueError("MPPIPolicy needs one physics step per env step")
-        return cls(phys.model.ptr, TaskReward.of_env(u, shaping=shaping), seed=seed, **kw)
+        try:
+            reward = TaskReward.of_env(env, shaping=shaping)
+        except ValueError as err:
+            raise ValueError(
+                f"MPPIPolicy.for_env needs a DMControlEnv with obs_layout='hlmdp', one physics step per env "
+                f"step ({err})"
+            ) from None
+        return cls(env.unwrapped.model, reward, seed=seed, **kw)
 
     # ------------------------------------------------------------------------------------ acting
     def reset(self, seed: int | np.random.Generator | None = None) -> None:
@@ -224,10 +238,10 @@ class MPPIPolicy:
     def __enter__(self) -> MPPIPolicy:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def act(self, obs: Any) -> np.ndarray:
+    def act(self, obs: Observation) -> np.ndarray:
         """The control for this env step, ``(nu,)`` float32, from the observation alone."""
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape != (self.n_obs,):
@@ -260,18 +274,18 @@ class MPPIPolicy:
 
 
 def episode_returns(
-    env: Any,
-    policy: Any,
+    env: gym.Env,
+    policy: Policy,
     seeds: Sequence[int],
     *,
     max_steps: int | None = None,
     on_step: Callable[[int, int, float], None] | None = None,
-) -> dict[str, Any]:
+) -> dict:
     """Run one full episode per seed and return the undiscounted returns and the policy's compute.
 
     Args:
         env: a gymnasium env (reset with ``seed=`` each episode).
-        policy: anything with ``act(obs)``; ``reset(seed)`` / ``new_episode()`` are called when present.
+        policy: a :class:`hlmdp.policies.Policy` (reset with the episode's seed before it).
         seeds: one env seed per episode (the policy is reset with the same seed).
         max_steps: cut episodes after this many steps (None: run to the env's own end).
         on_step: ``on_step(episode, step, reward)`` after every step (e.g. time-in-target counters).
@@ -281,15 +295,13 @@ def episode_returns(
         env step, over all episodes) and ``seeds``.
     """
     if max_steps is not None:
-        _check_int("max_steps", max_steps, 1)
+        check_count("max_steps", max_steps, 1)
+    policy = as_policy(policy)
     seeds = [int(s) for s in seeds]
     returns, lengths, spent = np.zeros(len(seeds)), np.zeros(len(seeds), dtype=np.int64), 0.0
     for e, seed in enumerate(seeds):
         obs, _ = env.reset(seed=seed)
-        if hasattr(policy, "reset"):
-            policy.reset(seed)
-        elif hasattr(policy, "new_episode"):
-            policy.new_episode()
+        policy.reset(seed)
         t = 0
         while True:
             t0 = time.perf_counter()
@@ -311,7 +323,7 @@ def episode_returns(
     }
 
 
-def seconds_per_step(env: Any, policy: Any, *, steps: int = 200, seed: int = 0) -> float:
+def seconds_per_step(env: gym.Env, policy: Policy, *, steps: int = 200, seed: int = 0) -> float:
     """Wall-clock seconds of ``policy.act`` per env step, over ``steps`` steps of one seeded episode."""
-    _check_int("steps", steps, 1)
+    check_count("steps", steps, 1)
     return float(episode_returns(env, policy, [seed], max_steps=steps)["seconds_per_step"])

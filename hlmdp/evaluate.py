@@ -1,21 +1,22 @@
 """Evaluation harness: run a policy for N episodes over seeds in a gymnasium environment.
 
-A *policy* is any object with ``reset(seed=None)`` and ``act(obs) -> action`` (see :mod:`hlmdp.policies`).
-A policy may also have ``new_episode()``, called after every ``env.reset`` (e.g. to restart the
-MuJoCo LMDP policy's macro-step schedule). For every seed the environment and the policy are seeded with that seed (episode ``e`` of seed ``s``
-resets the env with seed ``s * 100_003 + e``), so the same seeds give the same numbers. Success is
-``info["success"]`` when the env reports it (hlmdp envs, the dm_control adapter), else ``terminated``.
+A *policy* is a :class:`hlmdp.policies.Policy` (``reset(seed=None)``, ``act(obs) -> action``; its
+``new_episode()`` is called after every ``env.reset``, e.g. to restart the MuJoCo LMDP policy's
+macro-step schedule), or a factory ``policy(env, seed) -> Policy`` called once per seed. For every seed
+the environment and the policy are seeded with that seed (episode ``e`` of seed ``s`` resets the env with
+seed ``s * 100_003 + e``), so the same seeds give the same numbers. Success is ``info["success"]`` when the
+env reports it (hlmdp envs, the dm_control adapter), else ``terminated``.
 
 Reported per metric (``success``, ``return``, ``steps``): the mean over all episodes, the per-seed means,
 and their standard deviation across seeds (the spread over seeds).
 
 ``hlmdp evaluate ENV_ID --policy qlearning`` on a MuJoCo id trains and evaluates tabular Q-learning on
-:class:`hlmdp.envs.mujoco_env.CellActionEnv` around the env: observations are the cells of the scene's
+:class:`hlmdp.envs.cell_action_env.CellActionEnv` around the env: observations are the cells of the scene's
 LMDP graph (of the true ``qpos``), actions the ``3**nu`` controls ``{lo, 0, hi}**nu`` held for a macro-step;
 rewards, termination and success are the env's own. This needs the macro-step id
 (``hlmdp/<Name>Macro-v0``) and, for reachers, a fixed target (``--options '{"goal": "target"}'``);
 physics-step ids, reachers with random targets and dm_control's suite ids are refused with an error saying
-so (:meth:`CellActionEnv.for_env <hlmdp.envs.mujoco_env.CellActionEnv.for_env>`).
+so (:meth:`CellActionEnv.for_env <hlmdp.envs.cell_action_env.CellActionEnv.for_env>`).
 """
 
 from __future__ import annotations
@@ -24,24 +25,25 @@ import argparse
 import json
 import sys
 from collections.abc import Callable
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from hlmdp import policies
-from hlmdp.envs.dm_control_env import DMControlEnv
-from hlmdp.envs.mujoco_env import CellActionEnv, MuJoCoEnv
+from hlmdp.envs.cell_action_env import CellActionEnv
+from hlmdp.envs.descriptions import MuJoCoTask
 from hlmdp.envs.registry import DMC_ENV_IDS, MUJOCO_ENV_IDS
 from hlmdp.parallel import Backend, add_backend_arguments
+from hlmdp.policies import BatchPolicy, Policy, as_policy
 from hlmdp.utils import output_file, progress, write_json
 
 __all__ = ["add_arguments", "evaluate", "evaluate_vec", "main"]
 
 METRICS = ("success", "return", "steps")
+PolicyFactory = Callable[[gym.Env, int], Policy]
 
 
-def _make_env(env: Any, env_kwargs: dict | None):
+def _make_env(env: str | gym.Env, env_kwargs: dict | None) -> tuple[gym.Env, bool]:
     if isinstance(env, str):  # the hlmdp/... ids are registered by importing hlmdp
         return gym.make(env, **(env_kwargs or {})), True
     if isinstance(env, gym.Env):
@@ -49,34 +51,8 @@ def _make_env(env: Any, env_kwargs: dict | None):
     raise TypeError(f"env must be an environment id or a gymnasium.Env, got {type(env).__name__}")
 
 
-def evaluate(
-    env: Any,
-    policy: Any,
-    *,
-    episodes: int = 10,
-    seeds: int | list[int] = 3,
-    options: dict | None = None,
-    env_kwargs: dict | None = None,
-    max_steps: int | None = None,
-    quiet: bool | None = None,
-) -> dict:
-    """Run ``policy`` in ``env`` and summarise success, return and steps with their spread over seeds.
-
-    Args:
-        env: a registered id (``"hlmdp/FourRooms-v0"``) or a ``gymnasium.Env``.
-        policy: an object with ``reset(seed=None)`` and ``act(obs)``, or a factory ``policy(env, seed) ->
-            such an object``, called once per seed (e.g. to train a Q-learner with that seed).
-        episodes: episodes per seed.
-        seeds: number of seeds (``0..n-1``) or an explicit list.
-        options: passed to every ``env.reset`` (the task, e.g. goal cells).
-        env_kwargs: passed to ``gymnasium.make``.
-        max_steps: an extra cap on steps per episode (the env's own truncation applies too).
-        quiet: silence the progress bar.
-
-    Returns:
-        ``{"success": {...}, "return": {...}, "steps": {...}, "episodes", "seeds"}`` where each metric holds
-        ``mean`` (over all episodes), ``sd_over_seeds``, ``per_seed`` and ``per_episode`` (seeds x episodes).
-    """
+def _check_run(episodes: int, seeds: int | list[int], max_steps: int | None) -> list[int]:
+    """The seed list of :func:`evaluate`'s ``seeds``; ``ValueError`` for a bad count, seed or step cap."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive int, got {episodes!r}")
     if isinstance(seeds, int | np.integer) and not isinstance(seeds, bool):
@@ -91,37 +67,73 @@ def evaluate(
         isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
     ):
         raise ValueError(f"max_steps must be a positive int or None, got {max_steps!r}")
+    return seed_list
+
+
+def _episode(env: gym.Env, pol: Policy, seed: int, options: dict | None, max_steps: int | None):
+    """One episode from ``env.reset(seed=seed)``: ``(success, return, steps)``."""
+    obs, info = env.reset(seed=seed, options=options)
+    pol.new_episode()  # e.g. restart a macro-step schedule
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(pol.act(obs))
+        total += float(reward)
+        steps += 1
+        if terminated or truncated or (max_steps is not None and steps >= max_steps):
+            return bool(info.get("success", terminated)), total, steps
+
+
+def evaluate(
+    env: str | gym.Env,
+    policy: Policy | PolicyFactory,
+    *,
+    episodes: int = 10,
+    seeds: int | list[int] = 3,
+    options: dict | None = None,
+    env_kwargs: dict | None = None,
+    max_steps: int | None = None,
+) -> dict:
+    """Run ``policy`` in ``env`` and summarise success, return and steps with their spread over seeds.
+
+    Args:
+        env: a registered id (``"hlmdp/FourRooms-v0"``) or a ``gymnasium.Env``.
+        policy: a :class:`hlmdp.policies.Policy`, or a factory ``policy(env, seed) -> Policy``, called
+            once per seed (e.g. to train a Q-learner with that seed).
+        episodes: episodes per seed.
+        seeds: number of seeds (``0..n-1``) or an explicit list.
+        options: passed to every ``env.reset`` (the task, e.g. goal cells).
+        env_kwargs: passed to ``gymnasium.make``.
+        max_steps: an extra cap on steps per episode (the env's own truncation applies too).
+
+    Returns:
+        ``{"success": {...}, "return": {...}, "steps": {...}, "episodes", "seeds"}`` where each metric holds
+        ``mean`` (over all episodes), ``sd_over_seeds``, ``per_seed`` and ``per_episode`` (seeds x episodes).
+    """
+    seed_list = _check_run(episodes, seeds, max_steps)
+    factory = not isinstance(policy, Policy)
+    if factory and not callable(policy):
+        as_policy(policy)  # the TypeError naming what a policy is
     env, owned = _make_env(env, env_kwargs)
     table = {m: np.zeros((len(seed_list), episodes)) for m in METRICS}
-    bar = progress(total=len(seed_list) * episodes, desc="evaluate", quiet=quiet)
+    bar = progress(total=len(seed_list) * episodes, desc="evaluate")
     try:
         for i, seed in enumerate(seed_list):
-            if _is_factory(policy):
+            if factory:
                 env.reset(seed=seed, options=options)  # the factory sees the task it will be scored on
-                pol = policy(env, seed)
+                pol = as_policy(policy(env, seed), "the policy factory's result")
             else:
                 pol = policy
             pol.reset(seed=seed)
             env.action_space.seed(seed)
             for e in range(episodes):
-                obs, info = env.reset(seed=seed * 100_003 + e, options=options)
-                if hasattr(pol, "new_episode"):  # e.g. restart a macro-step schedule
-                    pol.new_episode()
-                total, steps, success = 0.0, 0, False
-                while True:
-                    obs, reward, terminated, truncated, info = env.step(pol.act(obs))
-                    total += float(reward)
-                    steps += 1
-                    if terminated or truncated or (max_steps is not None and steps >= max_steps):
-                        success = bool(info.get("success", terminated))
-                        break
-                table["success"][i, e], table["return"][i, e], table["steps"][i, e] = success, total, steps
+                row = _episode(env, pol, seed * 100_003 + e, options, max_steps)
+                table["success"][i, e], table["return"][i, e], table["steps"][i, e] = row
                 bar.update(1)
     finally:
         bar.close()
         if owned:
             env.close()
-    out: dict[str, Any] = {"episodes": episodes, "seeds": seed_list}
+    out: dict = {"episodes": episodes, "seeds": seed_list}
     for m, v in table.items():
         per_seed = v.mean(axis=1)
         out[m] = {
@@ -135,7 +147,7 @@ def evaluate(
 
 def evaluate_vec(
     env_id: str,
-    policy: Any,
+    policy: BatchPolicy,
     *,
     episodes: int = 100,
     num_envs: int = 8,
@@ -143,23 +155,24 @@ def evaluate_vec(
     options: dict | None = None,
     env_kwargs: dict | None = None,
     vectorization_mode: str = "sync",
-    quiet: bool | None = None,
 ) -> dict:
     """Evaluate a batch-acting policy in ``gymnasium.make_vec(env_id, num_envs)``.
 
-    Where it pays: a policy whose ``act_batch(obs) -> actions`` is vectorised (the grid
-    :class:`~hlmdp.policies.LMDPPolicy`, :class:`~hlmdp.policies.QLearningPolicy`, ``RandomPolicy``)
-    chooses for all sub-envs in one numpy call; ``vectorization_mode="async"`` also steps expensive envs in
-    worker processes. Sub-envs are seeded ``seed, seed + 1, ...`` at the first reset and autoreset after each
-    episode (gymnasium's next-step autoreset), so the numbers are deterministic for a seed but differ from
-    :func:`evaluate`'s per-episode seeding. The task (``options``) is set at the first reset and kept.
+    Where it pays: a :class:`hlmdp.policies.BatchPolicy`, whose ``act_batch(obs) -> actions`` is vectorised
+    (the grid :class:`~hlmdp.policies.LMDPPolicy`, :class:`~hlmdp.policies.QLearningPolicy`,
+    ``RandomPolicy``), chooses for all sub-envs in one numpy call; ``vectorization_mode="async"`` also steps
+    expensive envs in worker processes. Sub-envs are seeded ``seed, seed + 1, ...`` at the first reset and
+    autoreset after each episode (gymnasium's next-step autoreset), so the numbers are deterministic for a
+    seed but differ from :func:`evaluate`'s per-episode seeding. The task (``options``) is set at the first
+    reset and kept.
 
     Returns ``success``, ``return``, ``steps`` each with ``mean``, ``sd`` and ``per_episode`` (the first
     ``episodes`` to finish, in order of finishing), and ``episodes``, ``num_envs``, ``seed``.
     """
-    if not hasattr(policy, "act_batch"):
+    if not isinstance(policy, BatchPolicy):
         raise TypeError(
-            f"{type(policy).__name__} has no act_batch(obs); use evaluate() for per-step policies"
+            f"{type(policy).__name__} has no act_batch(obs) (not a hlmdp.policies.BatchPolicy); "
+            "use evaluate() for per-step policies"
         )
     for name, v in (("episodes", episodes), ("num_envs", num_envs)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -168,31 +181,12 @@ def evaluate_vec(
         env_id, num_envs=num_envs, vectorization_mode=vectorization_mode, **(env_kwargs or {})
     )
     try:
-        if hasattr(policy, "reset"):
-            policy.reset(seed=seed)
+        policy.reset(seed=seed)
         obs, _ = envs.reset(seed=[seed + i for i in range(num_envs)], options=options)
-        ret, steps = np.zeros(num_envs), np.zeros(num_envs, dtype=np.int64)
-        restarting = np.zeros(num_envs, dtype=bool)  # this step only resets (next-step autoreset)
-        out = {m: [] for m in METRICS}
-        bar = progress(total=episodes, desc="evaluate (vector)", quiet=quiet)
-        while len(out["steps"]) < episodes:
-            obs, reward, terminated, truncated, info = envs.step(policy.act_batch(obs))
-            live = ~restarting
-            ret[live] += reward[live]
-            steps[live] += 1
-            done = live & (terminated | truncated)
-            success = np.asarray(info.get("success", terminated), dtype=bool)
-            for i in np.flatnonzero(done):
-                out["success"].append(float(success[i]))
-                out["return"].append(float(ret[i]))
-                out["steps"].append(int(steps[i]))
-                bar.update(1)
-            ret[done], steps[done] = 0.0, 0
-            restarting = done
-        bar.close()
+        out = _vector_episodes(envs, policy, obs, episodes)
     finally:
         envs.close()
-    result: dict[str, Any] = {"episodes": episodes, "num_envs": num_envs, "seed": seed}
+    result: dict = {"episodes": episodes, "num_envs": num_envs, "seed": seed}
     for m in METRICS:
         v = np.array(out[m][:episodes], dtype=np.float64)
         result[m] = {
@@ -203,8 +197,29 @@ def evaluate_vec(
     return result
 
 
-def _is_factory(policy: Any) -> bool:
-    return callable(policy) and not hasattr(policy, "act")
+def _vector_episodes(envs: gym.vector.VectorEnv, policy: BatchPolicy, obs: np.ndarray, episodes: int) -> dict:
+    """Step ``envs`` from ``obs`` until ``episodes`` episodes finished: their success, return and steps."""
+    n = len(obs)
+    ret, steps = np.zeros(n), np.zeros(n, dtype=np.int64)
+    restarting = np.zeros(n, dtype=bool)  # this step only resets (next-step autoreset)
+    out: dict[str, list] = {m: [] for m in METRICS}
+    bar = progress(total=episodes, desc="evaluate (vector)")
+    while len(out["steps"]) < episodes:
+        obs, reward, terminated, truncated, info = envs.step(policy.act_batch(obs))
+        live = ~restarting
+        ret[live] += reward[live]
+        steps[live] += 1
+        done = live & (terminated | truncated)
+        success = np.asarray(info.get("success", terminated), dtype=bool)
+        for i in np.flatnonzero(done):
+            out["success"].append(float(success[i]))
+            out["return"].append(float(ret[i]))
+            out["steps"].append(int(steps[i]))
+            bar.update(1)
+        ret[done], steps[done] = 0.0, 0
+        restarting = done
+    bar.close()
+    return out
 
 
 def format_table(name: str, result: dict) -> str:
@@ -240,22 +255,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_backend_arguments(p, what="a MuJoCo LMDP policy's graph sampling")
 
 
-def _policy_factory(
-    name: str, env_id: str, train_episodes: int, sampling: Backend | None = None
-) -> Callable[[Any], Any]:
-    """``sampling``: where a MuJoCo LMDP policy's graph is sampled (:class:`hlmdp.parallel.Backend`)."""
+def _policy_factory(name: str, train_episodes: int, sampling: Backend | None = None) -> PolicyFactory:
+    """The policy of ``--policy name`` per seed; ``sampling``: where a MuJoCo LMDP policy's graph is sampled
+    (:class:`hlmdp.parallel.Backend`)."""
     if name == "random":
         return lambda env, seed: policies.RandomPolicy(env.action_space)
     if name == "qlearning":
         return lambda env, seed: policies.QLearningPolicy.train(env, episodes=train_episodes, seed=seed)
     if sampling is None or sampling.kind == "serial":
         # the env already holds the evaluation task (evaluate resets it with the options first)
-        return lambda env, seed: policies.LMDPPolicy.for_env(env, seed=seed)
+        return lambda env, seed: policies.lmdp_policy(env, seed=seed)
 
-    def lmdp(env, seed):
-        if isinstance(env.unwrapped, MuJoCoEnv | DMControlEnv):  # only these sample a graph
-            return policies.LMDPPolicy.for_env(env, seed=seed, graph_overrides={"backend": sampling})
-        return policies.LMDPPolicy.for_env(env, seed=seed)
+    def lmdp(env: gym.Env, seed: int) -> Policy:
+        if isinstance(env.unwrapped.task_description(), MuJoCoTask):  # only these sample a graph
+            return policies.lmdp_policy(env, seed=seed, graph_overrides={"backend": sampling})
+        return policies.lmdp_policy(env, seed=seed)
 
     return lmdp
 
@@ -273,8 +287,8 @@ def _options(text: str | None, flag: str = "--options") -> dict | None:
 
 
 def _env_for(
-    policy: str, env_id: str, options: dict | None, quiet: bool | None, env_kwargs: dict | None = None
-) -> tuple[Any, bool]:
+    policy: str, env_id: str, options: dict | None, env_kwargs: dict | None = None
+) -> tuple[str | gym.Env, bool]:
     """The env to evaluate in (and whether it is ours to close): MuJoCo ids under Q-learning get cells."""
     if policy == "qlearning" and (env_id in MUJOCO_ENV_IDS or env_id in DMC_ENV_IDS):
         env = gym.make(env_id, **(env_kwargs or {}))
@@ -305,9 +319,9 @@ def main(args: argparse.Namespace) -> int:
             output_file(args.json, what="--json file")  # before the run, not after it
         options = _options(getattr(args, "options", None))
         env_kwargs = _options(getattr(args, "env_kwargs", None), "--env-kwargs")
-        env, owned = _env_for(args.policy, args.env_id, options, args.quiet, env_kwargs)
+        env, owned = _env_for(args.policy, args.env_id, options, env_kwargs)
         sampling = Backend.from_args(args)
-        factory = _policy_factory(args.policy, args.env_id, args.train_episodes, sampling)
+        factory = _policy_factory(args.policy, args.train_episodes, sampling)
         result = evaluate(
             env,
             factory,
@@ -315,7 +329,6 @@ def main(args: argparse.Namespace) -> int:
             seeds=args.seeds,
             options=options,
             env_kwargs=None if owned else env_kwargs,
-            quiet=args.quiet,
         )
     except (ValueError, TypeError) as err:
         print(f"hlmdp evaluate: {err}", file=sys.stderr)

@@ -20,6 +20,11 @@ Observation layouts:
 Rendering goes through ``mujoco.Renderer`` on the task's model (dm_control's own OSMesa contexts print
 exceptions at interpreter exit), and :meth:`close` frees the renderer and the physics.
 
+:meth:`DMControlEnv.task_description` describes the task for a controller
+(:class:`hlmdp.envs.descriptions.MuJoCoTask`) from the suite's own model: reacher's target is read from each
+observation (radius: the reward's bound), point_mass's is the fixed disc of its reward around the target
+geom; dm_control's full-episode protocol calls for the ``receding`` executor and the local controller.
+
 Validation is that of hlmdp's own MuJoCo envs: an action of the wrong shape (a scalar for two actuators)
 or with non-finite entries raises ``ValueError`` naming the expected shape; ``reset`` takes no options
 (dm_control's task defines the goal) and rejects any; stepping before ``reset``, after the episode ended
@@ -29,18 +34,24 @@ rendering after :meth:`close` (``reset`` reopens a closed env).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from hlmdp.envs.descriptions import MuJoCoTask
 from hlmdp.envs.registry import check_box_action
+from hlmdp.mujoco.scenes import DiscRegion
+
+if TYPE_CHECKING:  # dm_control (and dm_env) load only when a dm_control env is made
+    import dm_env
 
 __all__ = ["DMControlEnv"]
 
 _LAYOUTS = ("flat", "hlmdp")
+_DESCRIBED = {"reacher": "dmc_reacher", "point_mass": "dmc_point_mass"}  # domain -> scene of its graph
 
 
 class DMControlEnv(gym.Env):
@@ -96,6 +107,11 @@ class DMControlEnv(gym.Env):
         return self._env.physics
 
     @property
+    def model(self) -> mujoco.MjModel:
+        """The task's ``mujoco.MjModel`` (dm_control's physics' own; copy it before changing it)."""
+        return self.physics.model.ptr
+
+    @property
     def control_timestep(self) -> float:
         """Simulated seconds per env step (dm_control's ``control_timestep``)."""
         return float(self._env.control_timestep())
@@ -116,7 +132,37 @@ class DMControlEnv(gym.Env):
         """``(2,)`` world (x, y) of the target centre this episode (``geom_xpos`` of the target geom)."""
         return np.array(self.physics.named.data.geom_xpos["target", :2], dtype=np.float64)
 
-    def _obs(self, ts) -> np.ndarray:
+    def task_description(self) -> MuJoCoTask:
+        """The task for an LMDP controller of the suite's model (scenes ``dmc_reacher``, ``dmc_point_mass``).
+
+        Raises:
+            ValueError: a domain other than reacher or point_mass, the ``"flat"`` layout, or several physics
+                steps per env step (the controller acts from each physics step's observation).
+        """
+        if self.domain not in _DESCRIBED or self.obs_layout != "hlmdp":
+            raise ValueError(
+                "the MuJoCo LMDP policy runs on dm_control's reacher and point_mass with obs_layout='hlmdp' "
+                f"only (got {self.domain}, obs_layout={self.obs_layout!r})"
+            )
+        if abs(self.control_timestep - self.model.opt.timestep) > 1e-12:
+            raise ValueError("the policy needs one physics step per env step")
+        kw = {"macro": False, "controller": self.domain, "executor": "receding", "local": True}
+        if self.domain == "reacher":  # the target is read from each observation
+            return MuJoCoTask(_DESCRIBED["reacher"], radius=self.reward_bound, **kw)
+        xy = self.physics.named.model.geom_pos["target", :2]  # the mass's qpos frame: a fixed target
+        disc = DiscRegion(
+            (float(xy[0]), float(xy[1])), self.reward_bound, label=f"{self.domain}-{self.task} target"
+        )
+        return MuJoCoTask(_DESCRIBED["point_mass"], region=disc, **kw)
+
+    def set_task(self, options: dict) -> None:
+        """dm_control's task is its own: ``ValueError`` for any task option."""
+        if options:
+            raise ValueError(
+                f"dm_control tasks take no options: the suite draws the target (got {sorted(options)})"
+            )
+
+    def _obs(self, ts: dm_env.TimeStep) -> np.ndarray:
         if self.obs_layout == "flat":
             return np.concatenate([np.ravel(v) for v in ts.observation.values()]).astype(np.float64)
         d = self.physics.data
@@ -141,12 +187,12 @@ class DMControlEnv(gym.Env):
         self._started, self._ended, self._closed = True, False, False
         return self._obs(ts), {"success": False, "is_success": False}
 
-    def step(self, action: Any):
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         out = self._step(self._checked_action(action))
         self._ended = bool(out[2] or out[3])
         return out
 
-    def _checked_action(self, action: Any) -> np.ndarray:
+    def _checked_action(self, action: np.ndarray) -> np.ndarray:
         """``action`` as float64 in the actuator range; ``RuntimeError`` when no episode is running."""
         if self._closed:
             raise RuntimeError(f"DMControlEnv {self.domain}-{self.task} is closed; call reset() to reopen it")

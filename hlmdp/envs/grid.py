@@ -43,13 +43,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from hlmdp.domains import DOMAINS, MDPS, TAXI_STATIONS
+from hlmdp.envs.descriptions import GridTask
 from hlmdp.envs.registry import check_max_steps
 from hlmdp.lmdp import LMDP
 from hlmdp.mdp import ActionMDP
@@ -136,7 +137,7 @@ class GridEnv(gym.Env):
         self._steps = 0
 
     # ------------------------------------------------------------------------------------ tasks
-    def _cells_to_states(self, cells: Any, what: str) -> np.ndarray:
+    def _cells_to_states(self, cells: object, what: str) -> np.ndarray:
         if self.domain == "taxi":
             raise ValueError(f"taxi {what} are states: use 'goal_states' / 'start_state' or 'destination'")
         if self.coords is None:  # the ring: positions are state indices
@@ -153,7 +154,7 @@ class GridEnv(gym.Env):
             raise ValueError(f"{what} must be (row, col) integer cells, got {cells!r}")
         return self.lmdp.cell_index(arr)  # ValueError for a wall or off-grid cell
 
-    def _check_states(self, states: Any, what: str) -> np.ndarray:
+    def _check_states(self, states: object, what: str) -> np.ndarray:
         arr = np.atleast_1d(np.asarray(states))
         if arr.size == 0 or arr.ndim != 1 or not np.issubdtype(arr.dtype, np.integer):
             raise ValueError(f"{what} must be a non-empty list of state indices, got {states!r}")
@@ -201,6 +202,10 @@ class GridEnv(gym.Env):
         """The env's task as the LMDP's boundary vector ``q_B = lmdp.goal(goal_states)``."""
         return self.lmdp.goal(self.goal_states)
 
+    def task_description(self) -> GridTask:
+        """The current task for a controller: the LMDP, the action MDP, the goal and start states."""
+        return GridTask(self.lmdp, self.mdp, np.array(self.goal_states), self.start_states)
+
     # -------------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[int, dict]:
         super().reset(seed=seed)
@@ -228,7 +233,7 @@ class GridEnv(gym.Env):
         self._steps = 0
         return state, {"success": False, "is_success": False, "steps": 0}
 
-    def step(self, action: Any) -> tuple[int, float, bool, bool, dict]:
+    def step(self, action: int | np.integer) -> tuple[int, float, bool, bool, dict]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         if not self.action_space.contains(action):
@@ -274,7 +279,9 @@ class GridEnv(gym.Env):
             return np.stack([np.zeros(self.mdp.n_states, dtype=int), np.arange(self.mdp.n_states)], axis=1)
         return np.asarray(self.coords)
 
-    def _paint(self, img: np.ndarray, cell: Any, colour: tuple, inset: int = 1) -> None:
+    def _paint(
+        self, img: np.ndarray, cell: tuple[int, int] | np.ndarray, colour: tuple, inset: int = 1
+    ) -> None:
         p = self._cell_px
         r, c = int(cell[0]) * p, int(cell[1]) * p
         img[r + inset : r + p - inset, c + inset : c + p - inset] = colour

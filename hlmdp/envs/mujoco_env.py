@@ -3,7 +3,7 @@
 :class:`MuJoCoEnv` owns the physics (the model, stepping, spaces, rendering, the episode's start); its
 subclasses own the task, the observation and the start distribution: :class:`PointMassEnv` for the
 point-mass scenes (``point_mass_four_rooms``, ``point_mass_open``) and :class:`ReacherEnv` for the
-reachers (``reacher2``, ``reacher3``). ``MuJoCoEnv(scene)`` builds the subclass of the scene, so every id
+reachers (``reacher2``, ``reacher3``; ``reacher4`` has the env but no registered id). ``MuJoCoEnv(scene)`` builds the subclass of the scene, so every id
 is registered with the one entry point. Each scene comes in two flavours:
 
 * ``macro=False`` (ids ``hlmdp/<Name>-v0``): one env step = one physics step (``model.opt.timestep``
@@ -31,20 +31,12 @@ steps (default 25 s simulated for the point mass, 20 s for the reachers -- dm_co
 -- i.e. 1250 / 1000 physics steps or 50 / 28 macro-steps). The ids register that limit as gymnasium's
 ``max_episode_steps`` (``gym.make(id, max_episode_steps=N)`` changes it).
 
-Tasks, set at construction, through ``reset(options=...)`` or with :meth:`MuJoCoEnv.set_task` (which
-changes the task alone, leaving the env's random stream and state as they are; they stay in force until
-changed):
-
-* point mass: ``"goal"`` -- a task name of the scene (``"corner"``, ``"corner_bl"``, four rooms also
-  ``"room_tl"``) or a list of names, meaning their union (OR); ``"goal_box"`` -- ``((x_lo, y_lo),
-  (x_hi, y_hi))`` in metres. Default ``"corner"`` (top-right 3 x 3 cells).
-* reachers: ``"target"`` -- the target centre ``(x, y)``, or ``"random"`` (the default: a new target every
-  episode, dm_control's distribution -- uniform angle, distance uniform in [0.05, 0.20]); ``"goal"`` -- a
-  task name of the scene (``"target"``, ``"target_b"``: fixed targets); ``"radius"`` -- success radius
-  (default 0.05, dm_control's easy target size).
-* both: ``"start"`` -- the start ``qpos`` for this episode only (at rest). Default starts: uniform at rest
-  in the free part of the arena (point mass; keeping the mass radius from walls) or uniform joint angles
-  within the grid bounds (reachers), never inside the goal; drawn from the env's seeded ``np_random``.
+Tasks (:class:`PointMassEnv`: a goal region; :class:`ReacherEnv`: a target disc, by default a new random
+one every episode) are set at construction, through ``reset(options=...)`` or with
+:meth:`MuJoCoEnv.set_task` (the task alone: the env's random stream and state stay as they are); they stay
+in force until changed. Both take ``"start"``, the start ``qpos`` of one episode (at rest); default starts are
+drawn from the env's seeded ``np_random``, never inside the goal. :meth:`MuJoCoEnv.task_description` gives
+the task to a controller (:class:`hlmdp.envs.descriptions.MuJoCoTask`).
 
 A state whose physics diverges (velocities so large that MuJoCo resets the data to the model's
 reset pose, e.g. after writing ``qvel = 1e300`` into ``data``) ends the episode as truncated, with
@@ -62,59 +54,29 @@ from __future__ import annotations
 import copy
 import functools
 import warnings
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from hlmdp.envs.registry import MUJOCO_ENV_IDS, check_box_action, check_max_steps
-from hlmdp.mujoco.discretise import discretise
-from hlmdp.mujoco.scenes import BoxRegion, TargetRegion, fingertip, load_model
+from hlmdp.envs.descriptions import MuJoCoTask
+from hlmdp.envs.registry import MUJOCO_SCENES, check_box_action, check_max_steps
+from hlmdp.mujoco.cells import wall_boxes
+from hlmdp.mujoco.scenes import BoxRegion, Region, TargetRegion, UnionRegion, fingertip, load_model
 from hlmdp.mujoco.scenes import scene as get_scene
 from hlmdp.mujoco.simulator import capture_mujoco_warnings, is_instability
 
-__all__ = ["MUJOCO_SCENES", "CellActionEnv", "MuJoCoEnv", "PointMassEnv", "ReacherEnv", "UnionRegion"]
+__all__ = ["MuJoCoEnv", "PointMassEnv", "ReacherEnv"]
 
-
-@dataclass(frozen=True)
-class _SceneEnv:
-    kind: str  # "point_mass" | "reacher": the MuJoCoEnv subclass of the scene
-    seconds: float  # episode time limit in simulated seconds
-
-
-MUJOCO_SCENES: dict[str, _SceneEnv] = {
-    "point_mass_four_rooms": _SceneEnv("point_mass", 25.0),
-    "point_mass_open": _SceneEnv("point_mass", 25.0),
-    "reacher2": _SceneEnv("reacher", 20.0),
-    "reacher3": _SceneEnv("reacher", 20.0),
-}
 
 _REACHER_RADIUS = 0.05
 _TARGET_DIST = (0.05, 0.20)  # dm_control reacher: target distance from the origin, uniform
 
 
-@dataclass(frozen=True)
-class UnionRegion:
-    """The union (OR) of regions: ``contains`` and ``cell_mask`` are the element-wise OR of the parts.
-
-    Usable wherever a :class:`~hlmdp.mujoco.scenes.BoxRegion` is (e.g. ``CellGraph.region_cells``).
-    """
-
-    parts: tuple
-    label: str = "union"
-
-    def contains(self, model: Any, qpos: np.ndarray) -> np.ndarray:
-        return np.any([p.contains(model, qpos) for p in self.parts], axis=0)
-
-    def cell_mask(self, model: Any, corners: np.ndarray) -> np.ndarray:
-        return np.any([p.cell_mask(model, corners) for p in self.parts], axis=0)
-
-
 @functools.cache
-def _compiled(scene_name: str):
+def _compiled(scene_name: str) -> mujoco.MjModel:
     """The compiled render model of a scene (compiled once per process; callers copy it)."""
     return load_model(scene_name, render=True)
 
@@ -135,7 +97,7 @@ class MuJoCoEnv(gym.Env):
     which owns the task (:meth:`set_task`), the observation and the start distribution.
 
     Args:
-        scene: a key of :data:`MUJOCO_SCENES`.
+        scene: a key of :data:`hlmdp.envs.registry.MUJOCO_SCENES`.
         macro: one env step = one macro-step (``hold`` + ``brake`` physics steps) instead of one physics step.
         goal, goal_box, target, radius: the initial task, as the ``reset`` options of the same names.
         max_steps: step limit (truncation). ``"default"``: the scene's time limit in env steps (the one its
@@ -159,7 +121,7 @@ class MuJoCoEnv(gym.Env):
     OPTIONS: ClassVar[frozenset[str]] = frozenset({"start"})  # reset options (the subclass adds its task's)
     EXTRA_OBS: ClassVar[int] = 0  # observation entries after [qpos, qvel]
 
-    def __new__(cls, scene: str = "point_mass_four_rooms", *args: Any, **kwargs: Any) -> MuJoCoEnv:
+    def __new__(cls, scene: str = "point_mass_four_rooms", *args: object, **kwargs: object) -> MuJoCoEnv:
         if cls is MuJoCoEnv:  # dispatch to the scene's subclass (one entry point serves every id)
             if scene not in MUJOCO_SCENES:
                 raise ValueError(f"unknown scene {scene!r}; choose one of {sorted(MUJOCO_SCENES)}")
@@ -171,9 +133,9 @@ class MuJoCoEnv(gym.Env):
         scene: str = "point_mass_four_rooms",
         *,
         macro: bool = False,
-        goal: Any = None,
-        goal_box: Any = None,
-        target: Any = None,
+        goal: str | list[str] | None = None,
+        goal_box: tuple | None = None,
+        target: str | tuple[float, float] | None = None,
         radius: float | None = None,
         max_steps: int | str | None = "default",
         render_mode: str | None = None,
@@ -210,7 +172,7 @@ class MuJoCoEnv(gym.Env):
         self._renderer = None
         self._steps = 0
         self._started = False
-        self.region: Any = None
+        self.region: Region | None = None
         init = {
             k: v for k, v in (("goal", goal), ("goal_box", goal_box), ("target", target)) if v is not None
         }
@@ -224,8 +186,24 @@ class MuJoCoEnv(gym.Env):
         raise NotImplementedError
 
     def set_task(self, options: dict) -> None:
-        """Apply the task options of :meth:`reset` (the subclass's keys) without resetting the episode."""
+        """Apply the task options of :meth:`reset` (the subclass's keys) without resetting the episode: the
+        env's random stream and state stay as they are. ``ValueError`` for an unknown option."""
+        self._check_options(options)
+        self._set_task(options)
+
+    def _set_task(self, options: dict) -> None:
         raise NotImplementedError
+
+    def task_description(self) -> MuJoCoTask:
+        """The current task, as an LMDP controller of the scene's cell graph needs it."""
+        raise NotImplementedError
+
+    def _check_options(self, options: dict) -> None:
+        unknown = set(options) - self.OPTIONS
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {sorted(unknown)} for {self.scene_name}; known: {sorted(self.OPTIONS)}"
+            )
 
     def _new_episode(self) -> None:
         """Per-episode task changes at :meth:`reset`, drawn from ``np_random`` (default: none)."""
@@ -244,7 +222,7 @@ class MuJoCoEnv(gym.Env):
         )
 
     # -------------------------------------------------------------------------------- starts
-    def _named(self, name: Any):
+    def _named(self, name: object) -> Region:
         tasks = self.scene.tasks
         if not isinstance(name, str) or name not in tasks:
             raise ValueError(f"unknown goal {name!r} for {self.scene_name}; known goals: {sorted(tasks)}")
@@ -259,7 +237,7 @@ class MuJoCoEnv(gym.Env):
                 return q[np.argmax(ok)]
         raise ValueError(f"no start outside the goal {self.region.label!r} was found")
 
-    def _given_start(self, start: Any) -> np.ndarray:
+    def _given_start(self, start: object) -> np.ndarray:
         try:
             q = np.asarray(start, dtype=np.float64).reshape(self.nq)
         except (TypeError, ValueError):
@@ -279,12 +257,8 @@ class MuJoCoEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - self.OPTIONS
-        if unknown:
-            raise ValueError(
-                f"unknown reset option(s) {sorted(unknown)} for {self.scene_name}; known: {sorted(self.OPTIONS)}"
-            )
-        self.set_task(options)
+        self._check_options(options)
+        self._set_task(options)
         self._new_episode()
         q = self._given_start(options["start"]) if "start" in options else self._random_start()
         mujoco.mj_resetData(self.model, self.data)
@@ -294,7 +268,7 @@ class MuJoCoEnv(gym.Env):
         self._started = True
         return self._obs(), {"success": False, "is_success": False, "steps": 0}
 
-    def step(self, action: Any):
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
         a = check_box_action(action, self.action_space)
@@ -364,18 +338,24 @@ class MuJoCoEnv(gym.Env):
 class PointMassEnv(MuJoCoEnv):
     """A point mass in a walled arena; observation ``[qpos(2), qvel(2)]``; the goal is a region of the floor.
 
-    Task options: ``goal`` (a task name of the scene or a list of them, their union) or ``goal_box``
-    (``((x_lo, y_lo), (x_hi, y_hi))`` in metres); default ``"corner"``.
+    Task options: ``goal`` -- a task name of the scene (``"corner"``, ``"corner_bl"``, four rooms also
+    ``"room_tl"``) or a list of names, their union (OR) -- or ``goal_box`` (``((x_lo, y_lo), (x_hi, y_hi))``
+    in metres); default ``"corner"`` (top-right 3 x 3 cells). Default starts: uniform at rest in the free part
+    of the arena, a mass radius off every wall.
     """
 
     kind: ClassVar[str] = "point_mass"
     OPTIONS: ClassVar[frozenset[str]] = frozenset({"goal", "goal_box", "start"})
 
     def _init_task(self, init: dict) -> None:
-        self._walls = self._wall_boxes()
+        self._walls = wall_boxes(self.model) if self.scene.walls else np.zeros((0, 4))
         self.set_task(init or {"goal": "corner"})
 
-    def set_task(self, options: dict) -> None:
+    def task_description(self) -> MuJoCoTask:
+        """A fixed goal region (:attr:`region`); the point mass's local controller."""
+        return MuJoCoTask(self.scene_name, self.macro, region=self.region, controller="point_mass")
+
+    def _set_task(self, options: dict) -> None:
         given = [k for k in ("goal", "goal_box") if k in options]
         if len(given) > 1:
             raise ValueError("give 'goal' or 'goal_box', not both")
@@ -384,14 +364,14 @@ class PointMassEnv(MuJoCoEnv):
         elif given == ["goal_box"]:
             self.region = self._box_region(options["goal_box"])
 
-    def _goal_region(self, g: Any) -> Any:
+    def _goal_region(self, g: str | list[str] | tuple[str, ...]) -> Region:
         names = [g] if isinstance(g, str) else list(g) if isinstance(g, list | tuple) else [g]
         if not names:
             raise ValueError("goal: an empty list of goal names")
         parts = [self._named(n) for n in names]
         return parts[0] if len(parts) == 1 else UnionRegion(tuple(parts), " OR ".join(names))
 
-    def _box_region(self, box: Any) -> BoxRegion:
+    def _box_region(self, box: tuple) -> BoxRegion:
         try:
             lo, hi = (np.asarray(v, dtype=np.float64).reshape(2) for v in box)
         except (TypeError, ValueError):
@@ -405,18 +385,6 @@ class PointMassEnv(MuJoCoEnv):
         if not self._allowed(g).any():
             raise ValueError(f"goal_box {lo.tolist()}..{hi.tolist()} lies inside a wall")
         return BoxRegion(tuple(lo), tuple(hi), "goal box")
-
-    def _wall_boxes(self) -> np.ndarray:
-        """``(k, 4)`` xy footprints ``(cx, cy, hx, hy)`` of the box geoms named ``wall*``."""
-        m = self.model
-        if not self.scene.walls:
-            return np.zeros((0, 4))
-        out = []
-        for g in range(m.ngeom):
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
-            if name.startswith("wall") and int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX):
-                out.append([*m.geom_pos[g, :2], *m.geom_size[g, :2]])
-        return np.array(out).reshape(-1, 4)
 
     def _allowed(self, q: np.ndarray) -> np.ndarray:
         """``(E,)`` bool: the mass centre can be at ``q`` (inside the arena, a mass radius off every wall)."""
@@ -435,8 +403,11 @@ class PointMassEnv(MuJoCoEnv):
 class ReacherEnv(MuJoCoEnv):
     """A planar reacher; observation ``[qpos(n), qvel(n), target_xy(2)]``; the goal is a disc of the target.
 
-    Task options: ``target`` (``(x, y)`` or ``"random"``, the default: a new target every episode),
-    ``goal`` (a task name of the scene: a fixed target) and ``radius``.
+    Task options: ``target`` -- the target centre ``(x, y)``, or ``"random"`` (the default: a new target
+    every episode from dm_control's distribution, uniform angle and distance uniform in [0.05, 0.20]);
+    ``goal`` -- a task name of the scene (``"target"``, ``"target_b"``: fixed targets); ``radius`` -- the
+    success radius (default 0.05, dm_control's easy target size). Default starts: uniform joint angles
+    within the grid bounds.
 
     Attributes:
         random_target: a new target is drawn at every :meth:`reset`.
@@ -453,7 +424,11 @@ class ReacherEnv(MuJoCoEnv):
         self.radius = _REACHER_RADIUS
         self.set_task(init if ({"goal", "target"} & set(init)) else {**init, "target": "random"})
 
-    def set_task(self, options: dict) -> None:
+    def task_description(self) -> MuJoCoTask:
+        """A target read from each observation, of :attr:`radius`; the reacher's local controller."""
+        return MuJoCoTask(self.scene_name, self.macro, radius=self.radius, controller="reacher")
+
+    def _set_task(self, options: dict) -> None:
         if "radius" in options:
             r = options["radius"]
             if isinstance(r, bool) or not isinstance(r, int | float | np.floating) or not r > 0:
@@ -470,7 +445,7 @@ class ReacherEnv(MuJoCoEnv):
         elif "radius" in options and self.region is not None:  # a new radius for the current target
             self._place_target(np.array(self.region.pos))
 
-    def _set_target(self, t: Any) -> None:
+    def _set_target(self, t: str | tuple[float, float]) -> None:
         if isinstance(t, str):
             if t != "random":
                 raise ValueError(f"target must be (x, y) or 'random', got {t!r}")
@@ -513,108 +488,3 @@ class ReacherEnv(MuJoCoEnv):
 
 
 _ENV_KINDS: dict[str, type[MuJoCoEnv]] = {"point_mass": PointMassEnv, "reacher": ReacherEnv}
-
-
-class CellActionEnv(gym.Wrapper):
-    """A tabular view of a (macro-step) MuJoCo env: observations = cells of a graph, actions = fixed controls.
-
-    For tabular learners such as :class:`hlmdp.policies.QLearningPolicy`. The observation is the interior
-    cell (:meth:`CellGraph.locate`) of the true ``qpos``; action ``i`` applies ``controls[i]``. The default
-    controls are the ``3**nu`` corners and mid-points ``{lo, 0, hi}**nu`` of the actuator box (9 for the point
-    mass: the 8 compass directions at full force and zero). Use it on a ``macro=True`` env, whose steps are
-    the graph's macro-steps (on a physics-step env a cell rarely changes in one step). Rewards, termination
-    and ``info`` are the wrapped env's.
-
-    Args:
-        env: a :class:`MuJoCoEnv` (or a wrapper of one).
-        graph: the scene's :class:`~hlmdp.mujoco.discretise.CellGraph`.
-        controls: ``(A, nu)`` controls; default as above.
-
-    :meth:`for_env` builds it from an id with the checks that make tabular Q meaningful (what
-    ``hlmdp evaluate ID --policy qlearning`` uses on the MuJoCo ids).
-    """
-
-    @classmethod
-    def for_env(
-        cls,
-        env: Any,
-        *,
-        options: dict | None = None,
-        graph: Any = None,
-        controls: np.ndarray | None = None,
-    ) -> CellActionEnv:
-        """The tabular view of a macro-step MuJoCo env with a fixed task (an id or an env instance).
-
-        Refused (``ValueError``, saying what to use instead) where a table over cells cannot represent a
-        policy for the task:
-
-        * physics-step ids (``hlmdp/<Name>-v0``): one physics step rarely leaves a cell and the velocity,
-          which the cell does not show, decides the next one; use ``hlmdp/<Name>Macro-v0``, whose steps are
-          the graph's (near-rest) macro-steps;
-        * reachers with random targets (their default): the target changes every episode and the cell
-          observation does not show it; give a fixed target (``options={"goal": "target"}`` or
-          ``{"target": (x, y)}``);
-        * envs that are not :class:`MuJoCoEnv` (e.g. dm_control's suite tasks: no cell graph here).
-
-        Args:
-            env: an id (``"hlmdp/PointMassFourRoomsMacro-v0"``) or env; an id is made here (the caller then
-                owns the returned wrapper and closes it).
-            options: the task, applied with ``reset(seed=0, options=options)`` (it stays in force).
-            graph: the scene's cell graph; default :func:`hlmdp.mujoco.discretise.discretise` of the scene
-                (cached on disk).
-            controls: the action set (see the class).
-        """
-        e = gym.make(env) if isinstance(env, str) else env
-        u = e.unwrapped
-        if not isinstance(u, MuJoCoEnv):
-            raise ValueError(
-                f"tabular Q over graph cells needs an hlmdp MuJoCo env (hlmdp/<Scene>Macro-v0), not "
-                f"{type(u).__name__}: there is no cell graph for it"
-            )
-        if not u.macro:
-            macro_id = next(
-                (i for i, kw in MUJOCO_ENV_IDS.items() if kw == {"scene": u.scene_name, "macro": True}), None
-            )
-            raise ValueError(
-                f"tabular Q over graph cells needs the macro-step env ({macro_id}): on physics steps a cell "
-                "rarely changes and the unobserved velocity decides the next cell"
-            )
-        if options:
-            u.reset(seed=0, options=options)
-        if isinstance(u, ReacherEnv) and u.random_target:
-            raise ValueError(
-                f"tabular Q over graph cells cannot serve {u.scene_name}'s random targets (a new target each "
-                "episode, which the cell observation does not show); give a fixed target, e.g. "
-                "options {'goal': 'target'} or {'target': (x, y)}"
-            )
-        if graph is None:
-            graph = discretise(u.scene_name)
-        return cls(e, graph, controls)
-
-    def __init__(self, env: gym.Env, graph: Any, controls: np.ndarray | None = None) -> None:
-        super().__init__(env)
-        box = env.action_space
-        if controls is None:
-            levels = np.stack([box.low, np.zeros_like(box.low), box.high], axis=1)  # (nu, 3)
-            grids = np.meshgrid(*levels, indexing="ij")
-            controls = np.stack([g.ravel() for g in grids], axis=1)
-        controls = np.array(controls, dtype=np.float32, ndmin=2)
-        if controls.shape[1] != box.shape[0] or not all(box.contains(c) for c in controls):
-            raise ValueError(f"controls must be (A, {box.shape[0]}) inside the action box {box}")
-        nq = env.unwrapped.nq
-        if graph.grid.d != nq:
-            raise ValueError(f"the graph has {graph.grid.d} dimensions, the env {nq} joints")
-        self.graph, self.controls, self._nq = graph, controls, nq
-        self.observation_space = spaces.Discrete(graph.n)
-        self.action_space = spaces.Discrete(len(controls))
-
-    def _cell(self, obs: np.ndarray) -> int:
-        return int(self.graph.locate(obs[None, : self._nq])[0])
-
-    def reset(self, **kwargs: Any):
-        obs, info = self.env.reset(**kwargs)
-        return self._cell(obs), info
-
-    def step(self, action: Any):
-        obs, r, term, trunc, info = self.env.step(self.controls[int(action)])
-        return self._cell(obs), r, term, trunc, info

@@ -12,6 +12,7 @@ lengthens episodes, and ``TimeAwareObservation`` reads the limit from the spec.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium
@@ -22,6 +23,8 @@ __all__ = [
     "GRID_ENV_IDS",
     "MAX_EPISODE_STEPS",
     "MUJOCO_ENV_IDS",
+    "MUJOCO_SCENES",
+    "SceneEnv",
     "check_box_action",
     "check_max_steps",
     "register_envs",
@@ -58,10 +61,33 @@ MUJOCO_ENV_IDS: dict[str, dict[str, Any]] = {
     for flavour in ("", "Macro")
 }
 
+
+@dataclass(frozen=True)
+class SceneEnv:
+    """How a MuJoCo scene is an env: its :class:`~hlmdp.envs.mujoco_env.MuJoCoEnv` subclass and time limit.
+
+    Attributes:
+        kind: ``"point_mass"`` or ``"reacher"``: the subclass of the scene.
+        seconds: episode time limit in simulated seconds.
+    """
+
+    kind: str
+    seconds: float
+
+
+# scene -> its env (hlmdp.envs.mujoco_env.MuJoCoEnv); reacher4 has the env but no registered id
+MUJOCO_SCENES: dict[str, SceneEnv] = {
+    "point_mass_four_rooms": SceneEnv("point_mass", 25.0),
+    "point_mass_open": SceneEnv("point_mass", 25.0),
+    "reacher2": SceneEnv("reacher", 20.0),
+    "reacher3": SceneEnv("reacher", 20.0),
+    "reacher4": SceneEnv("reacher", 20.0),
+}
+
 # id -> default episode length in env steps, registered as gymnasium's ``max_episode_steps`` (the TimeLimit
 # wrapper of gymnasium.make truncates; gym.make(id, max_episode_steps=N) changes it). These ids are built with
 # max_steps=None (no cap of their own). Grid: the domain's length (hlmdp.envs.grid.ENV_DOMAINS); MuJoCo:
-# floor(the scene's seconds / env-step dt) (hlmdp.envs.mujoco_env.MUJOCO_SCENES). The dm_control ids keep the
+# floor(the scene's seconds / env-step dt) (MUJOCO_SCENES). The dm_control ids keep the
 # suite's own time limit.
 MAX_EPISODE_STEPS: dict[str, int] = {
     "hlmdp/FourRooms-v0": 100,
@@ -87,7 +113,7 @@ _ENTRY_POINTS = (
 )
 
 
-def check_box_action(action: Any, space: Any) -> np.ndarray:
+def check_box_action(action: object, space: gymnasium.spaces.Box) -> np.ndarray:
     """``action`` as a float64 array of ``space``'s shape, finite; ``ValueError`` naming what came otherwise
     (no broadcasting of a scalar or a shape-(1,) action). Clipping to the bounds is the caller's."""
     a = np.asarray(action, dtype=np.float64)
@@ -98,7 +124,7 @@ def check_box_action(action: Any, space: Any) -> np.ndarray:
     return a
 
 
-def check_max_steps(max_steps: Any, default: int) -> int | None:
+def check_max_steps(max_steps: object, default: int) -> int | None:
     """An env's own step limit: ``"default"`` -> ``default``, ``None`` -> no limit, else an int >= 1."""
     if max_steps is None:
         return None

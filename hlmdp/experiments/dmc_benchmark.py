@@ -38,7 +38,7 @@ import numpy as np
 from hlmdp.baselines import MPPIPolicy, episode_returns
 from hlmdp.experiment import Config, Experiment
 from hlmdp.mujoco.control import PD_GAINS, JacobianPD
-from hlmdp.policies import MuJoCoLMDPPolicy, RandomPolicy
+from hlmdp.policies import MuJoCoLMDPPolicy, Policy, RandomPolicy
 
 TASKS = ("reacher-easy", "reacher-hard", "point_mass-easy")
 POLICIES = ("lmdp", "local_only", "mppi", "random")
@@ -59,10 +59,10 @@ class DmcBenchmarkConfig(Config):
     mppi_samples: int = 64
 
 
-class LocalOnly:
+class LocalOnly(Policy):
     """The ablation: the local controller from the first step, everywhere (no graph, no look-ahead)."""
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: gym.Env) -> None:
         u = env.unwrapped
         self.reacher = u.domain == "reacher"
         gains = dataclasses.replace(PD_GAINS[u.domain], near=1.0)
@@ -70,7 +70,10 @@ class LocalOnly:
         self.nq = u.physics.model.nq
         self.target = None if self.reacher else np.array(u.physics.named.model.geom_pos["target", :2])
 
-    def act(self, obs: Any) -> np.ndarray:
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to seed: the controller is deterministic."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         nq = self.nq
         target = obs[2 * nq :] if self.reacher else self.target
@@ -158,8 +161,7 @@ def run(config: DmcBenchmarkConfig, seeds: list[int], *, quiet: bool | None = No
                 out["local_share"][task] = policy.local_steps / steps
             spent.setdefault(name, []).append(res["seconds_per_step"] * steps)
             spent.setdefault(name + "/steps", []).append(steps)
-            if hasattr(policy, "close"):
-                policy.close()
+            policy.close()
         env.close()
     out["seconds_per_step"] = {
         name: float(sum(spent[name]) / max(1, sum(spent[name + "/steps"]))) for name in config.policies

@@ -10,7 +10,7 @@ Environments and tasks (``config.envs``):
 
 Policies, all evaluated by :func:`hlmdp.evaluate.evaluate` (``eval_episodes`` episodes x seeds):
 
-* LMDP: :meth:`hlmdp.policies.LMDPPolicy.for_env` -- no training episodes. For the composed task the
+* LMDP: :func:`hlmdp.policies.lmdp_policy` -- no training episodes. For the composed task the
   desirability of the OR is the sum of the basis tasks' desirabilities (``q_B`` of a union of disjoint goal
   sets is the sum, and ``z`` is linear in ``q_B``): solved offline once per basis goal, composed with no
   new experience. ``composition_error`` is ``max |z_1 + z_2 - z_OR| / z_OR`` over the interior, checking the
@@ -18,7 +18,7 @@ Policies, all evaluated by :func:`hlmdp.evaluate.evaluate` (``eval_episodes`` ep
 * Q-learning: :meth:`hlmdp.policies.QLearningPolicy.train` for each budget in ``budgets`` training
   episodes (a fresh learner per budget and seed), then greedy. On the grid it acts in the env's own
   Discrete spaces. **Continuous scenes (decision):** tabular Q-learning runs on the macro-step env through
-  :class:`hlmdp.envs.mujoco_env.CellActionEnv` -- the observation is the LMDP graph's cell of the true
+  :class:`hlmdp.envs.cell_action_env.CellActionEnv` -- the observation is the LMDP graph's cell of the true
   position (the same cells the LMDP plans over) and the actions are the 9 controls ``{-1, 0, 1}^2`` -- so
   both methods see the same discretisation; Q-learning has no model, the LMDP has the sampled graph.
 * Random: uniform actions from the env's action space (Box for MuJoCo).
@@ -43,12 +43,12 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
-from hlmdp.envs.mujoco_env import CellActionEnv
+from hlmdp.envs.cell_action_env import CellActionEnv
 from hlmdp.evaluate import evaluate
 from hlmdp.experiment import Config, Experiment
 from hlmdp.experiments.common import pyplot
 from hlmdp.mujoco.discretise import discretise
-from hlmdp.policies import LMDPPolicy, QLearningPolicy, RandomPolicy
+from hlmdp.policies import QLearningPolicy, RandomPolicy, lmdp_policy
 from hlmdp.utils import progress
 
 ENVS = {
@@ -146,7 +146,7 @@ def run_seed(config: GymComparisonConfig, seed: int, *, quiet: bool) -> dict:
             r: dict = {"options": opts}
             r["lmdp"] = _episodes(
                 evaluate(
-                    env, lambda e, s, o=opts: LMDPPolicy.for_env(e, options=o, seed=s), episodes=E,
+                    env, lambda e, s, o=opts: lmdp_policy(e, options=o, seed=s), episodes=E,
                     seeds=seeds, options=opts,
                 )
             )  # fmt: skip
@@ -171,7 +171,7 @@ def run_seed(config: GymComparisonConfig, seed: int, *, quiet: bool) -> dict:
     for env_id in config.reachers:
         lm_res = evaluate(
             env_id,
-            lambda e, s: LMDPPolicy.for_env(e, seed=s),
+            lambda e, s: lmdp_policy(e, seed=s),
             episodes=E,
             seeds=seeds,
         )

@@ -25,7 +25,7 @@ import numpy as np
 from hlmdp.mujoco.grid import Grid, GridSettings
 from hlmdp.mujoco.mjcf import compile_xml
 
-__all__ = ["CellSpace", "blocked_cells", "cell_space", "check_model"]
+__all__ = ["CellSpace", "blocked_cells", "cell_space", "check_model", "wall_boxes"]
 
 
 def check_model(model: mujoco.MjModel, settings: GridSettings) -> None:
@@ -53,20 +53,28 @@ def check_model(model: mujoco.MjModel, settings: GridSettings) -> None:
         )
 
 
-def blocked_cells(model: mujoco.MjModel, grid: Grid) -> np.ndarray:
-    """``(n_all,)`` bool: cell centres inside a world box geom named ``wall*`` (xy footprint)."""
-    if grid.d != 2:
-        raise ValueError(f"walls=True needs a 2-D (x, y) grid, got {grid.d} dimensions")
-    centres = grid.centre(grid.unflat(np.arange(grid.n_all)))
-    blocked = np.zeros(grid.n_all, dtype=bool)
+def wall_boxes(model: mujoco.MjModel) -> np.ndarray:
+    """``(k, 4)`` xy footprints ``(cx, cy, hx, hy)`` of the box geoms named ``wall*`` (unrotated, in the
+    worldbody: ``ValueError`` otherwise)."""
+    out = []
     for g in range(model.ngeom):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
         if not name.startswith("wall") or int(model.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_BOX):
             continue
         if model.geom_bodyid[g] != 0 or not np.allclose(np.abs(model.geom_quat[g]), [1, 0, 0, 0]):
             raise ValueError(f"wall geom {name!r} must be an unrotated box in the worldbody")
-        pos, size = model.geom_pos[g, :2], model.geom_size[g, :2]
-        blocked |= np.all(np.abs(centres - pos) < size, axis=1)
+        out.append([*model.geom_pos[g, :2], *model.geom_size[g, :2]])
+    return np.array(out, dtype=np.float64).reshape(-1, 4)
+
+
+def blocked_cells(model: mujoco.MjModel, grid: Grid) -> np.ndarray:
+    """``(n_all,)`` bool: cell centres inside a wall's xy footprint (:func:`wall_boxes`)."""
+    if grid.d != 2:
+        raise ValueError(f"walls=True needs a 2-D (x, y) grid, got {grid.d} dimensions")
+    centres = grid.centre(grid.unflat(np.arange(grid.n_all)))
+    blocked = np.zeros(grid.n_all, dtype=bool)
+    for cx, cy, hx, hy in wall_boxes(model):
+        blocked |= np.all(np.abs(centres - (cx, cy)) < (hx, hy), axis=1)
     return blocked
 
 

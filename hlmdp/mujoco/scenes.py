@@ -39,6 +39,7 @@ __all__ = [
     "Region",
     "Scene",
     "TargetRegion",
+    "UnionRegion",
     "dm_control_xml",
     "fingertip",
     "load_model",
@@ -141,6 +142,20 @@ class DiscRegion:
         p = np.asarray(self.pos, dtype=np.float64)
         gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)  # distance from the centre to the cell box
         return np.linalg.norm(gap, axis=1) <= self.radius
+
+
+@dataclass(frozen=True)
+class UnionRegion:
+    """The union (OR) of regions: ``contains`` and ``cell_mask`` are the element-wise OR of the parts."""
+
+    parts: tuple[Region, ...]
+    label: str = "union"
+
+    def contains(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+        return np.any([p.contains(model, qpos) for p in self.parts], axis=0)
+
+    def cell_mask(self, model: mujoco.MjModel, corners: np.ndarray) -> np.ndarray:
+        return np.any([p.cell_mask(model, corners) for p in self.parts], axis=0)
 
 
 def fingertip(model: mujoco.MjModel, qpos: np.ndarray, *, body: str = "finger") -> np.ndarray:

@@ -10,16 +10,20 @@ pytest.importorskip("mujoco")
 
 from hlmdp.baselines import MPPIPolicy, TaskReward, episode_returns, seconds_per_step
 from hlmdp.envs.dm_control_env import DMControlEnv
+from hlmdp.policies import Policy
 
 
 def _env(domain: str = "reacher", task: str = "easy") -> DMControlEnv:
     return DMControlEnv(domain, task, success_reward=np.inf)  # never terminates: full episodes
 
 
-class _Random:
+class _Random(Policy):
     def __init__(self, space, seed):
         self.space = space
         self.space.seed(seed)
+
+    def reset(self, seed=None):
+        pass
 
     def act(self, obs):
         return self.space.sample()

@@ -52,7 +52,7 @@ def test_render_and_harness():
     env.reset(seed=0)
     img = env.render()
     assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 0
-    res = evaluate(env, RandomPolicy(env.action_space), episodes=1, seeds=1, max_steps=20, quiet=True)
+    res = evaluate(env, RandomPolicy(env.action_space), episodes=1, seeds=1, max_steps=20)
     assert res["steps"]["mean"] == 20
     env.close()
 

@@ -13,7 +13,7 @@ from hlmdp import desirability
 from hlmdp.baselines import episode_returns
 from hlmdp.mujoco.control import JacobianPD
 from hlmdp.mujoco.scenes import DiscRegion
-from hlmdp.policies import LMDPPolicy, MuJoCoLMDPPolicy
+from hlmdp.policies import MuJoCoLMDPPolicy, lmdp_policy
 
 
 @pytest.mark.parametrize(
@@ -26,7 +26,7 @@ from hlmdp.policies import LMDPPolicy, MuJoCoLMDPPolicy
 )
 def test_for_env_on_every_dm_control_task(env_id, scene, floor):
     env = gym.make(env_id, terminate_on_success=False)
-    pol = LMDPPolicy.for_env(env, seed=0)
+    pol = lmdp_policy(env, seed=0)
     assert isinstance(pol, MuJoCoLMDPPolicy) and pol.graph.name == scene
     assert pol.executor == "receding" and isinstance(pol.local, JacobianPD)
     u = env.unwrapped

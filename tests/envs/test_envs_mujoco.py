@@ -11,9 +11,10 @@ import pytest
 
 import hlmdp  # noqa: F401 - registers the ids
 from hlmdp.envs import MUJOCO_ENV_IDS
-from hlmdp.envs.mujoco_env import CellActionEnv, MuJoCoEnv
+from hlmdp.envs.cell_action_env import CellActionEnv
+from hlmdp.envs.mujoco_env import MuJoCoEnv
 from hlmdp.evaluate import evaluate
-from hlmdp.policies import LMDPPolicy, MuJoCoLMDPPolicy, QLearningPolicy, RandomPolicy
+from hlmdp.policies import MuJoCoLMDPPolicy, QLearningPolicy, RandomPolicy, lmdp_policy
 
 SCENES = ["point_mass_four_rooms", "point_mass_open", "reacher2", "reacher3"]
 
@@ -148,13 +149,13 @@ def test_bad_construction_and_actions():
 
 def test_lmdp_policy_beats_random_on_four_rooms_macro():
     env_id = "hlmdp/PointMassFourRoomsMacro-v0"
-    lmdp = evaluate(env_id, lambda env, seed: LMDPPolicy.for_env(env, seed=seed), episodes=10, seeds=2)
+    lmdp = evaluate(env_id, lambda env, seed: lmdp_policy(env, seed=seed), episodes=10, seeds=2)
     rand = evaluate(env_id, lambda env, seed: RandomPolicy(env.action_space), episodes=10, seeds=2)
     # measured: LMDP 1.00 (13 macro-steps), random 0.05 (50-step limit)
     assert lmdp["success"]["mean"] >= 0.9
     assert rand["success"]["mean"] <= 0.3
     assert lmdp["steps"]["mean"] < 0.5 * rand["steps"]["mean"]
-    again = evaluate(env_id, lambda env, seed: LMDPPolicy.for_env(env, seed=seed), episodes=3, seeds=[1])
+    again = evaluate(env_id, lambda env, seed: lmdp_policy(env, seed=seed), episodes=3, seeds=[1])
     np.testing.assert_array_equal(again["steps"]["per_episode"][0], lmdp["steps"]["per_episode"][1, :3])
 
 
@@ -162,14 +163,14 @@ def test_lmdp_policy_on_physics_steps_and_dm_control_reacher():
     # one physics step per act, the policy keeping its own macro-step schedule
     pm = evaluate(
         "hlmdp/PointMassFourRooms-v0",
-        lambda env, seed: LMDPPolicy.for_env(env, seed=seed),
+        lambda env, seed: lmdp_policy(env, seed=seed),
         episodes=4,
         seeds=1,
     )
     assert pm["success"]["mean"] == 1.0
     # dm_control's reacher: the target is read from the observation, dm_control's reward decides success
     dmc = evaluate(
-        "hlmdp/DMC-reacher-easy-v0", lambda env, seed: LMDPPolicy.for_env(env, seed=seed), episodes=4, seeds=1
+        "hlmdp/DMC-reacher-easy-v0", lambda env, seed: lmdp_policy(env, seed=seed), episodes=4, seeds=1
     )
     assert dmc["success"]["mean"] >= 0.75  # measured 1.0 over 20 episodes; random 0.5
 
@@ -177,22 +178,22 @@ def test_lmdp_policy_on_physics_steps_and_dm_control_reacher():
 def test_policy_validation():
     env = gym.make("hlmdp/PointMassOpenMacro-v0")
     with pytest.raises(ValueError, match="unknown executor"):
-        LMDPPolicy.for_env(env, executor="teleport")
-    pol = LMDPPolicy.for_env(env, options={"goal": "corner_bl"})
+        lmdp_policy(env, executor="teleport")
+    pol = lmdp_policy(env, options={"goal": "corner_bl"})
     assert isinstance(pol, MuJoCoLMDPPolicy)
     with pytest.raises(ValueError, match="observation must have shape"):
         pol.act(np.zeros(6))
     with pytest.raises(ValueError, match="apply to the MuJoCo envs only"):
-        LMDPPolicy.for_env("hlmdp/FourRooms-v0", executor="greedy")
+        lmdp_policy("hlmdp/FourRooms-v0", executor="greedy")
     with pytest.raises(ValueError, match="take no options"):
-        LMDPPolicy.for_env("hlmdp/DMC-reacher-easy-v0", options={"target": (0.1, 0.1)})
+        lmdp_policy("hlmdp/DMC-reacher-easy-v0", options={"target": (0.1, 0.1)})
 
 
 @pytest.mark.parametrize("executor", ["resample", "target", "replay"])
 def test_other_executors_reach_the_goal(executor):
     res = evaluate(
         "hlmdp/PointMassOpenMacro-v0",
-        lambda env, seed: LMDPPolicy.for_env(env, seed=seed, executor=executor),
+        lambda env, seed: lmdp_policy(env, seed=seed, executor=executor),
         episodes=5,
         seeds=1,
     )
@@ -223,7 +224,7 @@ def test_render_and_close_free_the_renderer():
 
 
 def test_reacher_policy_solves_each_observed_target_zero_shot():
-    pol = LMDPPolicy.for_env("hlmdp/Reacher2Macro-v0", seed=0)
+    pol = lmdp_policy("hlmdp/Reacher2Macro-v0", seed=0)
     res = evaluate("hlmdp/Reacher2Macro-v0", pol, episodes=6, seeds=[0])
     assert res["success"]["mean"] >= 5 / 6  # measured 1.0 over 60 episodes (random 0.29)
     assert len(pol._tasks) == 6  # one solved task per episode's random target

@@ -8,8 +8,8 @@ from gymnasium.wrappers import TimeAwareObservation, TimeLimit
 import hlmdp.envs  # noqa: F401 - registers the ids
 from hlmdp.envs import GridEnv
 from hlmdp.envs.grid import ENV_DOMAINS
-from hlmdp.envs.mujoco_env import MUJOCO_SCENES, MuJoCoEnv
-from hlmdp.envs.registry import GRID_ENV_IDS, MAX_EPISODE_STEPS, MUJOCO_ENV_IDS
+from hlmdp.envs.mujoco_env import MuJoCoEnv
+from hlmdp.envs.registry import GRID_ENV_IDS, MAX_EPISODE_STEPS, MUJOCO_ENV_IDS, MUJOCO_SCENES
 
 STAY = 4  # GridEnv four_rooms action "stay": never reaches the goal from a non-goal start
 

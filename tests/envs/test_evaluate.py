@@ -31,8 +31,8 @@ class Line(gym.Env):
 
 def test_evaluate_random_is_deterministic_and_has_spread():
     env = Line()
-    a = evaluate(env, RandomPolicy(env.action_space), episodes=5, seeds=3, quiet=True)
-    b = evaluate(env, RandomPolicy(env.action_space), episodes=5, seeds=3, quiet=True)
+    a = evaluate(env, RandomPolicy(env.action_space), episodes=5, seeds=3)
+    b = evaluate(env, RandomPolicy(env.action_space), episodes=5, seeds=3)
     assert a["steps"]["per_episode"].tolist() == b["steps"]["per_episode"].tolist()
     assert a["steps"]["per_episode"].shape == (3, 5)
     assert a["return"]["mean"] == pytest.approx(-a["steps"]["mean"])
@@ -43,8 +43,8 @@ def test_evaluate_random_is_deterministic_and_has_spread():
 def test_qlearning_beats_random_through_env_api():
     env = Line()
     q = QLearningPolicy.train(env, episodes=200, seed=0)
-    res = evaluate(env, q, episodes=10, seeds=2, quiet=True)
-    rnd = evaluate(env, RandomPolicy(env.action_space), episodes=10, seeds=2, quiet=True)
+    res = evaluate(env, q, episodes=10, seeds=2)
+    rnd = evaluate(env, RandomPolicy(env.action_space), episodes=10, seeds=2)
     assert res["success"]["mean"] == 1.0
     assert res["steps"]["mean"] <= 5.0  # at most n - 1 moves from any start
     assert rnd["steps"]["mean"] > res["steps"]["mean"]
@@ -73,7 +73,7 @@ def test_lmdp_policy_in_grid_env_matches_its_own_prediction():
     for model in ("thesis", "embedded"):
         pol = LMDPPolicy.for_env("hlmdp/FourRooms-v0", model=model, options=options)
         p_success, e_steps = pol.predicted_success(env.spec.max_episode_steps)
-        res = evaluate(env, pol, episodes=150, seeds=2, options=options, quiet=True)
+        res = evaluate(env, pol, episodes=150, seeds=2, options=options)
         n = 300
         se = np.sqrt(max(p_success * (1 - p_success), 1e-4) / n)
         assert abs(res["success"]["mean"] - p_success) < 4 * se + 1e-9, (
@@ -87,7 +87,7 @@ def test_lmdp_policy_in_grid_env_matches_its_own_prediction():
             res["steps"]["mean"],
             e_steps,
         )
-    rnd = evaluate(env, RandomPolicy(env.action_space), episodes=50, seeds=2, options=options, quiet=True)
+    rnd = evaluate(env, RandomPolicy(env.action_space), episodes=50, seeds=2, options=options)
     assert rnd["steps"]["mean"] > res["steps"]["mean"]
     with pytest.raises(ValueError, match="model must be"):
         LMDPPolicy.for_env("hlmdp/FourRooms-v0", model="magic")
@@ -103,7 +103,6 @@ def test_factory_sees_the_evaluation_task_from_the_first_seed():
         episodes=10,
         seeds=3,
         options={"goals": [(0, 0)]},
-        quiet=True,
     )
     assert res["success"]["per_seed"].tolist() == [1.0, 1.0, 1.0]
 
@@ -114,9 +113,7 @@ def test_policy_and_harness_validation():
         evaluate(env, RandomPolicy(env.action_space), seeds=[-1])
     with pytest.raises(ValueError, match="max_steps must be a positive int"):
         evaluate(env, RandomPolicy(env.action_space), max_steps=0)
-    assert evaluate(env, RandomPolicy(env.action_space), episodes=1, seeds=np.int64(2), quiet=True)[
-        "seeds"
-    ] == [0, 1]
+    assert evaluate(env, RandomPolicy(env.action_space), episodes=1, seeds=np.int64(2))["seeds"] == [0, 1]
     with pytest.raises(ValueError, match="episodes must be an int >= 0"):
         QLearningPolicy.train(env, episodes=-1)
     with pytest.raises(ValueError, match="gamma must be in"):
@@ -134,8 +131,8 @@ def test_evaluate_vec_matches_prediction_and_is_deterministic():
     opts = {"goals": [(0, 0)]}
     pol = LMDPPolicy.for_env("hlmdp/FourRooms-v0", options=opts)
     _, e_steps = pol.predicted_success(100)
-    a = evaluate_vec("hlmdp/FourRooms-v0", pol, episodes=400, num_envs=8, seed=3, options=opts, quiet=True)
-    b = evaluate_vec("hlmdp/FourRooms-v0", pol, episodes=400, num_envs=8, seed=3, options=opts, quiet=True)
+    a = evaluate_vec("hlmdp/FourRooms-v0", pol, episodes=400, num_envs=8, seed=3, options=opts)
+    b = evaluate_vec("hlmdp/FourRooms-v0", pol, episodes=400, num_envs=8, seed=3, options=opts)
     assert a["steps"]["per_episode"].tolist() == b["steps"]["per_episode"].tolist()
     assert a["success"]["mean"] == 1.0
     assert abs(a["steps"]["mean"] - e_steps) < 4 * a["steps"]["sd"] / np.sqrt(400)
