@@ -4,7 +4,7 @@ A bad argument, setting, output path or environment variable ends in one line on
 exit status 2; every file written is printed.
 
 Subcommands owned by other modules are attached lazily: a module that provides
-``add_arguments(parser)`` and ``main(args) -> int`` (``hlmdp.mujoco.demo``, ``hlmdp.evaluate``).
+``add_arguments(parser)`` and ``main(args) -> int`` (``hlmdp.experiments.mujoco_demo``, ``hlmdp.evaluate``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,10 @@ from hlmdp.utils import output_dir
 __all__ = ["main"]
 
 _PLUGINS = {
-    "demo": ("hlmdp.mujoco.demo", "run a MuJoCo scene end to end (graph, solve, execute, render)"),
+    "demo": (
+        "hlmdp.experiments.mujoco_demo",
+        "run a MuJoCo scene end to end (graph, solve, execute, render)",
+    ),
     "evaluate": ("hlmdp.evaluate", "evaluate a policy in a registered gymnasium environment"),
 }
 

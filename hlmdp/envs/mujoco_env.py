@@ -107,6 +107,8 @@ class MuJoCoEnv(gym.Env):
         width, height: frame size.
         shadows, reflections: the costly render flags, off by default as in :func:`hlmdp.mujoco.render.
             render_frames` (under OSMesa at 320x240: ~125 frames/s off, ~45 on).
+        terminate_on_success: end the episode on success; False: run on (``info["success"]`` still flags
+            the steps in the goal), as dm_control's full-episode protocol does.
 
     Attributes:
         model, data: the env's own ``mujoco.MjModel`` / ``MjData``.
@@ -143,6 +145,7 @@ class MuJoCoEnv(gym.Env):
         height: int = 240,
         shadows: bool = False,
         reflections: bool = False,
+        terminate_on_success: bool = True,
     ) -> None:
         if scene not in MUJOCO_SCENES or MUJOCO_SCENES[scene].kind != self.kind:
             raise ValueError(f"unknown {self.kind} scene {scene!r}; choose one of {sorted(MUJOCO_SCENES)}")
@@ -153,6 +156,9 @@ class MuJoCoEnv(gym.Env):
         self.macro = bool(macro)
         self.render_mode, self.width, self.height = render_mode, int(width), int(height)
         self.shadows, self.reflections = bool(shadows), bool(reflections)
+        if not isinstance(terminate_on_success, bool | np.bool_):
+            raise TypeError(f"terminate_on_success must be a bool, got {terminate_on_success!r}")
+        self.terminate_on_success = bool(terminate_on_success)
         self.model = copy.deepcopy(_compiled(scene))  # own copy: the reacher target geom is moved per task
         self.data = mujoco.MjData(self.model)
         self.hold, self.brake = self.scene.hold, self.scene.brake
@@ -276,11 +282,12 @@ class MuJoCoEnv(gym.Env):
         self._steps += 1
         success = bool(self.region.contains(self.model, self.data.qpos)[0]) and not diverged
         over = self.max_steps is not None and self._steps >= self.max_steps
-        truncated = (not success) and (over or diverged)
+        terminated = success and self.terminate_on_success
+        truncated = (not terminated) and (over or diverged)
         info = {"success": success, "is_success": success, "steps": self._steps}
         if diverged:
             info["diverged"] = True
-        return self._obs(), -self.dt, success, truncated, info
+        return self._obs(), -self.dt, terminated, truncated, info
 
     def _diverged(self, ctrl: np.ndarray) -> bool:
         """:meth:`_advance`; True (with a ``UserWarning``) if the physics diverged and MuJoCo reset it

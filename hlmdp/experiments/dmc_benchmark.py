@@ -7,8 +7,8 @@ and the return is the suite's score). Policies, all acting from the observation 
 * ``lmdp``: :class:`hlmdp.policies.MuJoCoLMDPPolicy` with its dm_control defaults: the graph of the task's
   own model (scenes ``dmc_reacher`` / ``dmc_point_mass``; one graph per domain serves every target, the
   desirability of each new target is one back-substitution, Sec. 3.2's task composition), the
-  ``receding`` executor and the local hold near the target.
-* ``local_only``: the ablation, the local hold controller alone from the first step (no graph).
+  ``receding`` executor and the local controller near the target.
+* ``local_only``: the ablation, the local controller alone from the first step (no graph).
 * ``mppi``: :class:`hlmdp.baselines.MPPIPolicy` on the true simulator (no sampling up front, its
   compute is spent at every step).
 * ``random``: uniform controls.
@@ -80,7 +80,7 @@ class LocalOnly(Policy):
         return self.pd.control(obs[:nq], obs[nq : 2 * nq], target).astype(np.float32)
 
 
-def make_policy(name: str, env: Any, config: DmcBenchmarkConfig, quiet: bool) -> Any:
+def make_policy(name: str, env: gym.Env, config: DmcBenchmarkConfig, quiet: bool) -> Policy:
     """The policy ``name`` for ``env`` (each is reset with the episode's seed by :func:`episode_returns`)."""
     if name == "lmdp":
         return MuJoCoLMDPPolicy.for_env(env, seed=0)
@@ -93,7 +93,7 @@ def make_policy(name: str, env: Any, config: DmcBenchmarkConfig, quiet: bool) ->
     raise ValueError(f"unknown policy {name!r}; choose from {POLICIES}")
 
 
-def _lookahead(policy: Any, steps: int) -> float:
+def _lookahead(policy: Policy, steps: int) -> float:
     if isinstance(policy, MuJoCoLMDPPolicy):
         return policy.decisions * policy.lookahead_per_decision() / steps
     if isinstance(policy, MPPIPolicy):

@@ -1,4 +1,4 @@
-"""The MuJoCo gymnasium envs (hlmdp/envs/mujoco_env.py) and the MuJoCo LMDP policy (hlmdp/policies.py).
+"""The MuJoCo gymnasium envs (hlmdp/envs/mujoco_env.py) and the MuJoCo LMDP policy (hlmdp/policies/mujoco.py).
 
 check_env over every id runs in test_envs_registry.py; here: layouts, determinism, the macro-step, the
 reacher2 <-> dm_control equivalence, bad options, and the LMDP policy against random.

@@ -1,3 +1,5 @@
+"""The MuJoCo demo: ``hlmdp demo SCENE`` end to end, its typed config, and the ``mujoco_demo`` experiment."""
+
 import json
 
 import pytest
@@ -40,8 +42,17 @@ def test_demo_cli_writes_the_summary(tmp_path, cache, capsys):
     assert json.loads((out / "summary.json").read_text())["graph"]["from_cache"]
 
 
+def test_demo_writes_a_folder_per_scene_by_default(tmp_path, cache, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    argv = ["--quick", "--episodes", "2", "--max-steps", "5", "--no-video", "--quiet", "--subtasks", "0"]
+    assert cli_main(["demo", "point_mass_open", *argv]) == 0
+    assert (tmp_path / "results" / "demo" / "point_mass_open" / "summary.json").exists()
+    assert cli_main(["demo", "point_mass_open", "--n-candidates", "0", *argv]) == 2  # one line, exit 2
+    assert "n_candidates must be an integer >= 1" in capsys.readouterr().err
+
+
 def test_demo_rejects_unknown_tasks(tmp_path, cache):
-    from hlmdp.mujoco.demo import run_demo
+    from hlmdp.experiments.mujoco_demo import run_demo
 
     with pytest.raises(ValueError, match="has no task 'nope'"):
         run_demo("point_mass_open", tmp_path, quick=True, task="nope", video=False)
@@ -50,7 +61,7 @@ def test_demo_rejects_unknown_tasks(tmp_path, cache):
 
 
 def test_demo_renders_videos_and_runs_a_reacher(tmp_path, cache):
-    from hlmdp.mujoco.demo import run_demo
+    from hlmdp.experiments.mujoco_demo import run_demo
     from hlmdp.mujoco.render import gl_available
 
     ok, why = gl_available()
@@ -72,22 +83,26 @@ def test_nmf_subtasks_find_the_two_halves_of_the_tiny_scene(tmp_path):
 
     from mujoco_models import TINY, tiny_settings
 
-    from hlmdp.mujoco.demo import _subtasks
+    from hlmdp.experiments._demo_figures import subtask_figures
+    from hlmdp.experiments._demo_steps import subtasks
     from hlmdp.mujoco.discretise import build_graph
     from hlmdp.mujoco.scenes import BoxRegion
 
     g = build_graph(TINY, tiny_settings(samples=16), name="tiny", cache=False, nthread=1)
     rooms = {"L": BoxRegion((-0.06, -0.06), (-0.012, 0.06)), "R": BoxRegion((0.012, -0.06), (0.06, 0.06))}
-    res = _subtasks(g, SimpleNamespace(name="tiny", rooms=rooms), 2, tmp_path, seed=0)
+    sc = SimpleNamespace(name="tiny", rooms=rooms, tags=("point_mass",))
+    res, labels = subtasks(g, sc, 2, seed=0)
     assert res["rooms_ari"] == 1.0 and sorted(res["subtask_room"]) == ["L", "R"]
     assert sum(res["cells_per_subtask"]) == g.n
+    assert subtask_figures(tmp_path, g, sc, 2, labels) == ["subtasks.png"]
     assert (tmp_path / "subtasks.png").exists()
 
 
 def test_demo_config_from_flags_and_options(tmp_path, cache):
     import argparse
 
-    from hlmdp.mujoco.demo import DemoConfig, add_arguments, run_demo
+    from hlmdp.experiment import SettingsError
+    from hlmdp.experiments.mujoco_demo import DemoConfig, add_arguments, run_demo
     from hlmdp.parallel import Backend
 
     p = argparse.ArgumentParser()
@@ -97,15 +112,22 @@ def test_demo_config_from_flags_and_options(tmp_path, cache):
     )
     cfg = DemoConfig.from_args(args)
     assert cfg.quick and cfg.cells == (8, 8) and cfg.backend == Backend("process", 2) and cfg.n_episodes == 8
+    assert cfg.scene == "point_mass_open"
     with pytest.raises(TypeError, match=r"unknown option\(s\) \['speed'\]"):
         run_demo("point_mass_open", tmp_path, cfg, speed=2)
+    with pytest.raises(SettingsError, match="scene must be one of"):
+        DemoConfig(scene="dmc_reacher")  # no second task to compose
+    with pytest.raises(SettingsError, match="cells must be a tuple of positive ints"):
+        DemoConfig(cells=())
+    with pytest.raises(SettingsError, match=r"cells must all be >= 1, got \(8, 0\)"):
+        DemoConfig(cells=(8, 0))
     s = run_demo("point_mass_open", tmp_path, DemoConfig(quick=True, video=False), episodes=2,
-                 cells=(8, 8), backend="serial", workers=None, subtasks=0)  # fmt: skip
+                 cells=(8, 8), backend="serial", subtasks=0)  # fmt: skip
     assert s["episodes"] == 2 and s["graph"]["cells"] == 64 and s["graph"]["backend"] == "serial"
 
 
 def test_reacher_demo_reaches_and_holds(tmp_path):
-    from hlmdp.mujoco.demo import format_table, run_demo
+    from hlmdp.experiments.mujoco_demo import format_table, run_demo
 
     # the cached reacher2 graph at a quarter of its samples, 2 s episodes
     s = run_demo("reacher2", tmp_path, quick=True, episodes=3, n_candidates=8, max_steps=15, video=False,
@@ -116,3 +138,18 @@ def test_reacher_demo_reaches_and_holds(tmp_path):
     assert all(0 < f < 2.0 for f in h["first_contact_s"])
     assert "reach and hold" in format_table(s)
     assert "receding" in s["executors"]
+
+
+def test_the_demo_is_an_experiment_of_the_runner(tmp_path, cache):
+    from hlmdp.experiment import find_experiments, run_experiment
+
+    exp = find_experiments()["mujoco_demo"]
+    rec = run_experiment(exp, tmp_path, quick=True, seeds=2)
+    res = rec["results"]
+    assert rec["config"]["scene"] == "point_mass_open" and len(res["summaries"]) == 2
+    assert [s["seeds"]["demo"] for s in res["summaries"]] == [0, 1]  # seed s: demo seed config.seed + s
+    assert set(res["success"]) == {"resample", "greedy", "target", "replay", "receding", "random", "composed"}
+    assert (tmp_path / "mujoco_demo.json").exists() and (tmp_path / "mujoco_demo.png").exists()
+    assert len(list((tmp_path / ".cells" / "mujoco_demo").glob("*/seed*.json"))) == 2  # per-seed resume
+    again = run_experiment(exp, tmp_path, quick=True, seeds=2)  # resumed from the kept seeds
+    assert again["results"]["success"] == res["success"]
