@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import ctypes.util
 import json
 import os
@@ -12,10 +13,14 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from tqdm.auto import tqdm
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "as_generator",
@@ -28,6 +33,7 @@ __all__ = [
     "output_file",
     "progress",
     "quiet_default",
+    "quiet_progress",
     "save_figure",
     "smooth",
     "to_jsonable",
@@ -52,8 +58,35 @@ def check_count(name: str, value: object, least: int) -> int:
     return int(value)
 
 
+# Set by quiet_progress(); None defers to the environment (CI, HLMDP_QUIET).
+_QUIET: contextvars.ContextVar[bool | None] = contextvars.ContextVar("hlmdp_quiet", default=None)
+
+
+@contextlib.contextmanager
+def quiet_progress(quiet: bool | None = True) -> Iterator[None]:
+    """Silence hlmdp's progress bars inside the block (``quiet=False`` shows them, ``None`` defers to the
+    environment). The one switch for progress output: the CLI's ``--quiet`` sets it, and so can any caller::
+
+        with quiet_progress():
+            run_experiment(exp, "out")
+
+    Parallel maps hand the setting on to their workers (:func:`hlmdp.parallel.map`).
+    """
+    if quiet is not None and not isinstance(quiet, bool):
+        raise TypeError(f"quiet must be True, False or None, got {quiet!r}")
+    token = _QUIET.set(quiet)
+    try:
+        yield
+    finally:
+        _QUIET.reset(token)
+
+
 def quiet_default() -> bool:
-    """Progress bars are quiet under ``CI=true`` or ``HLMDP_QUIET=1``."""
+    """Whether progress bars are silent here: as :func:`quiet_progress` set it, else under ``CI=true`` or
+    ``HLMDP_QUIET=1``."""
+    quiet = _QUIET.get()
+    if quiet is not None:
+        return quiet
     return os.environ.get("CI", "").lower() in ("1", "true", "yes") or os.environ.get("HLMDP_QUIET") == "1"
 
 
@@ -63,9 +96,10 @@ def progress(
     total: int | None = None,
     desc: str | None = None,
     quiet: bool | None = None,
-    **kw: Any,
+    **kw: object,
 ):
-    """A tqdm progress bar, silent under CI / ``--quiet``."""
+    """A tqdm progress bar, silent under :func:`quiet_progress`, ``CI=true`` or ``HLMDP_QUIET=1``
+    (``quiet`` overrides all of them for this bar)."""
     disable = quiet_default() if quiet is None else quiet
     return tqdm(iterable, total=total, desc=desc, disable=disable, leave=False, dynamic_ncols=True, **kw)
 
@@ -139,7 +173,7 @@ def output_file(path: str | os.PathLike, what: str = "output file") -> Path:
     return p
 
 
-def to_jsonable(obj: Any) -> Any:
+def to_jsonable(obj: object) -> object:
     """Convert numpy scalars/arrays (and nested containers) to JSON-serialisable Python objects."""
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
@@ -159,7 +193,7 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def write_json(path: str | os.PathLike, obj: Any) -> Path:
+def write_json(path: str | os.PathLike, obj: object) -> Path:
     """Write ``obj`` as indented JSON atomically (temp file, then rename)."""
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -167,7 +201,7 @@ def write_json(path: str | os.PathLike, obj: Any) -> Path:
     return path
 
 
-def save_figure(fig: Any, path: str | os.PathLike, **savefig_kw: Any) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike, **savefig_kw: object) -> Path:
     """Save a matplotlib figure as PNG atomically (temp file, then rename) and close it."""
     import matplotlib.pyplot as plt  # matplotlib is heavy: loaded only by code that plots
 
@@ -189,7 +223,7 @@ def versions() -> dict[str, str]:
     return out
 
 
-def smooth(x: Any, k: int = 10, axis: int = -1) -> np.ndarray:
+def smooth(x: ArrayLike, k: int = 10, axis: int = -1) -> np.ndarray:
     """Centred moving average of Eqn A.6 (window ``k``; the window shrinks at both ends).
 
     ``x_hat[i]`` is the mean of ``x[max(i - k//2, 0) : min(i + k//2, n - 1) + 1]``.

@@ -80,7 +80,7 @@ class LocalOnly(Policy):
         return self.pd.control(obs[:nq], obs[nq : 2 * nq], target).astype(np.float32)
 
 
-def make_policy(name: str, env: gym.Env, config: DmcBenchmarkConfig, quiet: bool) -> Policy:
+def make_policy(name: str, env: gym.Env, config: DmcBenchmarkConfig) -> Policy:
     """The policy ``name`` for ``env`` (each is reset with the episode's seed by :func:`episode_returns`)."""
     if name == "lmdp":
         return MuJoCoLMDPPolicy.for_env(env, seed=0)
@@ -101,7 +101,7 @@ def _lookahead(policy: Policy, steps: int) -> float:
     return 0.0
 
 
-def run(config: DmcBenchmarkConfig, seeds: list[int], *, quiet: bool | None = None) -> dict:
+def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
     for t in config.tasks:
         if t not in TASKS:
             raise ValueError(f"unknown task {t!r}; choose from {TASKS}")
@@ -125,7 +125,7 @@ def run(config: DmcBenchmarkConfig, seeds: list[int], *, quiet: bool | None = No
         for key in ("returns", "time_in_target", "first_contact"):
             out[key][task] = {}
         for name in config.policies:
-            policy = make_policy(name, env, config, bool(quiet))
+            policy = make_policy(name, env, config)
             if name == "lmdp":
                 out["sample_steps"][task] = int(policy.graph.report["physics_steps"])
                 rep = policy.graph.report

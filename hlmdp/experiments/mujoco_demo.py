@@ -312,9 +312,8 @@ def _summary(
 
 
 # ------------------------------------------------------------------------------------ the experiment
-def run_seed(config: DemoConfig, seed: int, *, quiet: bool | None = None) -> dict:
-    """One demo run with demo seed ``config.seed + seed`` (no files); its summary. (Progress bars follow
-    the caller's setting; ``quiet`` is the runner's and unused.)"""
+def run_seed(config: DemoConfig, seed: int) -> dict:
+    """One demo run with demo seed ``config.seed + seed`` (no files); its summary."""
     return run_demo(config.scene, None, dataclasses.replace(config, seed=config.seed + seed))
 
 
