@@ -63,12 +63,12 @@ class LocalOnly(Policy):
     """The ablation: the local controller from the first step, everywhere (no graph, no look-ahead)."""
 
     def __init__(self, env: gym.Env) -> None:
-        u = env.unwrapped
-        self.reacher = u.domain == "reacher"
-        gains = dataclasses.replace(PD_GAINS[u.domain], near=1.0)
-        self.pd = JacobianPD.of(u.physics.model.ptr, gains)
-        self.nq = u.physics.model.nq
-        self.target = None if self.reacher else np.array(u.physics.named.model.geom_pos["target", :2])
+        task = env.unwrapped.task_description()
+        self.reacher = task.region is None
+        gains = dataclasses.replace(PD_GAINS[task.controller], near=1.0)
+        self.pd = JacobianPD.of(env.unwrapped.model, gains)
+        self.nq = env.unwrapped.model.nq
+        self.target = None if self.reacher else np.array(task.region.pos)
 
     def reset(self, seed: int | None = None) -> None:
         """Nothing to seed: the controller is deterministic."""
@@ -132,18 +132,7 @@ def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
                 out["graph"][task] = {"scene": policy.graph.name, "cells": int(policy.graph.n)} | {
                     k: rep.get(k) for k in ("self_loop_share", "drift_max_cells")
                 }
-            hits = np.zeros(len(env_seeds), dtype=np.int64)
-            first = np.full(len(env_seeds), -1, dtype=np.int64)
-
-            def on_step(e: int, t: int, r: float, hits=hits, first=first) -> None:
-                if r >= HIT:
-                    hits[e] += 1
-                    if first[e] < 0:
-                        first[e] = t
-
-            t0 = time.perf_counter()
-            res = episode_returns(env, policy, env_seeds, max_steps=config.max_steps, on_step=on_step)
-            wall = time.perf_counter() - t0
+            res, hits, first, wall = _episodes(env, policy, env_seeds, config.max_steps)
             R = res["returns"]
             out["returns"][task][name] = {
                 "mean": float(R.mean()),
@@ -168,6 +157,25 @@ def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
     }
     out["load_average_end"] = list(os.getloadavg())
     return out
+
+
+def _episodes(
+    env: gym.Env, policy: Policy, env_seeds: list[int], max_steps: int | None
+) -> tuple[dict, np.ndarray, np.ndarray, float]:
+    """:func:`episode_returns` of ``policy``, the steps in the target and the first of them per episode,
+    and the wall time."""
+    hits = np.zeros(len(env_seeds), dtype=np.int64)
+    first = np.full(len(env_seeds), -1, dtype=np.int64)
+
+    def on_step(e: int, t: int, r: float) -> None:
+        if r >= HIT:
+            hits[e] += 1
+            if first[e] < 0:
+                first[e] = t
+
+    t0 = time.perf_counter()
+    res = episode_returns(env, policy, env_seeds, max_steps=max_steps, on_step=on_step)
+    return res, hits, first, time.perf_counter() - t0
 
 
 CONFIG = DmcBenchmarkConfig()

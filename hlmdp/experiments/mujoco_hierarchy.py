@@ -189,6 +189,18 @@ def run_graph(gcfg: GraphSettings, cfg: MujocoHierarchyConfig, seeds: list[int])
             final[name] = agent.effective_z(np.arange(1))[0]  # run 0's final controller (before the probe)
             agents[name] |= diagnostics(agent, tasks[-1], probes=cfg.probes, seed=seeds[0])
             del agent  # layer-0 dense arrays are n x 2n: do not keep one per agent on the 4k graph
+    res = _graph_result(gcfg, graph, tasks, goal_cells, hier, order, T) | {
+        "graph_s": load_s, "nmf_s": nmf_s, "agents": agents, "library_steps": library_steps,
+    }  # fmt: skip
+    return res, graph, final
+
+
+def _graph_result(
+    gcfg: GraphSettings, graph, tasks: list, goal_cells: list, hier: dict, order: list, T: int
+) -> dict:
+    """The graph's part of :func:`run_graph`'s results: its size and report, the libraries, the optimal
+    and passive steps of the tasks, and the drawn subtasks."""
+    lm = graph.lmdp
     optimal = [expected_episode_steps(lm, lm.solve(q), q, T)["mean_steps"] for q in tasks]
     passive = [expected_episode_steps(lm, np.ones(lm.n_states), q, T)["mean_steps"] for q in tasks]
     res = {
@@ -197,16 +209,12 @@ def run_graph(gcfg: GraphSettings, cfg: MujocoHierarchyConfig, seeds: list[int])
         "n_boundary": int(lm.n_boundary),
         "grid": list(graph.settings.cells),
         "samples_per_cell": int(graph.settings.samples),
-        "graph_s": load_s,
         "graph_build_s": graph.report.get("build_s"),
         "from_cache": bool(graph.from_cache),
         "successors_mean": graph.report.get("successors_mean"),
         "self_loop_share": graph.report.get("self_loop_share"),
         "goal_cells": [len(g) for g in goal_cells],
         "library_sizes": {_name(s): [int(lib.k) for lib in hier[s].libraries] for s in dict.fromkeys(order)},
-        "nmf_s": nmf_s,
-        "agents": agents,
-        "library_steps": library_steps,
         "optimal_steps": optimal,
         "passive_steps": passive,
     }
@@ -217,7 +225,7 @@ def run_graph(gcfg: GraphSettings, cfg: MujocoHierarchyConfig, seeds: list[int])
             "labels": D.argmax(axis=1),
             "cells_per_subtask": np.bincount(D.argmax(axis=1), minlength=D.shape[1]),
         }
-    return res, graph, final
+    return res
 
 
 def _timed(curves, epochs: int, t0: float) -> dict:
