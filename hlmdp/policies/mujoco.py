@@ -31,14 +31,15 @@ class MuJoCoLMDPPolicy(Policy):
     """The LMDP controller of a MuJoCo scene, acting from the observation alone (one env step at a time).
 
     It holds the scene's cell graph (:func:`hlmdp.mujoco.discretise.discretise`, cached on disk), the task's
-    desirability and its own copy of the model. It keeps its own macro-step schedule: at a macro-step
-    boundary it chooses a control from the observation, holds it for ``hold`` physics steps, then applies
-    zero control for ``brake`` steps, and chooses again (on a macro-step env, ``macro=True``, every step is a
-    boundary and the env does the holding and braking). The choice follows the executors of
+    desirability and the graph's compiled model, which it simulates for look-ahead (the env's physics is
+    never read). It keeps its own macro-step schedule: at a macro-step boundary it chooses a control from
+    the observation, holds it for ``hold`` physics steps, then applies zero control for ``brake`` steps, and
+    chooses again (on a macro-step env, ``macro=True``, every step is a boundary and the env does the holding
+    and braking). The choice follows the executors of
     :mod:`hlmdp.mujoco.executors`, from the observed ``qpos`` / ``qvel`` instead of the simulator's state:
 
     * ``"greedy"`` (default): simulate ``n_candidates`` uniformly random controls one macro-step ahead from
-      the observed state (the policy's own model; deterministic physics) and take the one landing in the
+      the observed state (the graph's model; deterministic physics) and take the one landing in the
       cell of highest ``z`` among the well-sampled successors of the current cell (``counts >= min_count``;
       all samples if none is).
     * ``"resample"``: as greedy, but draw the sample with probability proportional to ``z`` of its landing cell.
