@@ -9,12 +9,14 @@ from pathlib import Path
 import numpy as np
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-TESTED = {"solve_and_compose", "discover_subtasks", "hierarchy_online"}
+TESTED = {"solve_and_compose", "discover_subtasks", "hierarchy_online", "mujoco_scene_video"}
 
 
-def run_example(name: str) -> dict:
-    """``main(["--quick"])`` of ``examples/<name>.py``, loaded as a user would load the file."""
-    return runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name=f"example_{name}")["main"](["--quick"])
+def run_example(name: str, *args: str) -> dict:
+    """``main(["--quick", *args])`` of ``examples/<name>.py``, loaded as a user would load the file."""
+    return runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name=f"example_{name}")["main"](
+        ["--quick", *args]
+    )
 
 
 def test_every_example_is_tested():
@@ -59,3 +61,13 @@ def test_hierarchy_online():
     assert (
         steps["online MLMDP, k = 4 (geometric blend)"] < flat
     )  # the library helps under the geometric blend
+
+
+def test_mujoco_scene_video(tmp_path, monkeypatch):
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+    out = run_example("mujoco_scene_video", "--out", str(tmp_path / "out"))
+    m = out["metrics"]
+    assert out["cells"] == 584 and out["predicted"] > 1
+    assert m["target"]["success"] > m["random"]["success"]  # planning beats the random baseline
+    if out["video"] is not None:
+        assert out["video"].stat().st_size > 1000
