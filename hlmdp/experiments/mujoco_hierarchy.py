@@ -32,8 +32,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hlmdp.agents import ZLearning
-from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate, run_sequence
+from hlmdp.agents import ZLearning, run_sequence
+from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate
 from hlmdp.desirability import Desirability
 from hlmdp.experiment import Config, Experiment, Settings
 from hlmdp.experiments.common import plot_curve, pyplot, step_summary, task_boundaries
