@@ -1,5 +1,6 @@
 """Every script in examples/ runs at its --quick budget and shows what its docstring says it shows."""
 
+import json
 import os
 import runpy
 import subprocess
@@ -9,7 +10,13 @@ from pathlib import Path
 import numpy as np
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-TESTED = {"solve_and_compose", "discover_subtasks", "hierarchy_online", "mujoco_scene_video"}
+TESTED = {
+    "solve_and_compose",
+    "discover_subtasks",
+    "hierarchy_online",
+    "mujoco_scene_video",
+    "parallel_sweep",
+}
 
 
 def run_example(name: str, *args: str) -> dict:
@@ -71,3 +78,28 @@ def test_mujoco_scene_video(tmp_path, monkeypatch):
     assert m["target"]["success"] > m["random"]["success"]  # planning beats the random baseline
     if out["video"] is not None:
         assert out["video"].stat().st_size > 1000
+
+
+def test_parallel_sweep_resumes_and_matches_serial(tmp_path):
+    """As a script on a 2-process pool: one JSON per cell, a second run resumes, a cell run here agrees."""
+    out = tmp_path / "sweep"
+    argv = [
+        sys.executable,
+        str(EXAMPLES / "parallel_sweep.py"),
+        "--quick",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+    ]
+    first = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert first.returncode == 0, first.stderr
+    files = sorted(out.glob("*.json"))
+    assert [f.stem for f in files] == ["flat_seed0", "flat_seed1", "k4_seed0", "k4_seed1"]
+    stamps = [f.stat().st_mtime_ns for f in files]
+    second = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert second.returncode == 0 and second.stdout == first.stdout
+    assert [f.stat().st_mtime_ns for f in files] == stamps  # resumed: no cell ran again
+    cell = json.loads((out / "k4_seed1.json").read_text())
+    run_cell = runpy.run_path(str(EXAMPLES / "parallel_sweep.py"), run_name="example_sweep")["run_cell"]
+    assert run_cell(cell["config"]) == cell["result"]  # serial here, bit for bit the pool's number
