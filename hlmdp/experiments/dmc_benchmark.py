@@ -7,8 +7,8 @@ and the return is the suite's score). Policies, all acting from the observation 
 * ``lmdp``: :class:`hlmdp.policies.MuJoCoLMDPPolicy` with its dm_control defaults: the graph of the task's
   own model (scenes ``dmc_reacher`` / ``dmc_point_mass``; one graph per domain serves every target, the
   desirability of each new target is one back-substitution, Sec. 3.2's task composition), the
-  ``receding`` executor and the local hold near the target.
-* ``local_only``: the ablation, the local hold controller alone from the first step (no graph).
+  ``receding`` executor and the local controller near the target.
+* ``local_only``: the ablation, the local controller alone from the first step (no graph).
 * ``mppi``: :class:`hlmdp.baselines.MPPIPolicy` on the true simulator (no sampling up front, its
   compute is spent at every step).
 * ``random``: uniform controls.
@@ -38,7 +38,7 @@ import numpy as np
 from hlmdp.baselines import MPPIPolicy, episode_returns
 from hlmdp.experiment import Config, Experiment
 from hlmdp.mujoco.control import PD_GAINS, JacobianPD
-from hlmdp.policies import MuJoCoLMDPPolicy, RandomPolicy
+from hlmdp.policies import MuJoCoLMDPPolicy, Policy, RandomPolicy
 
 TASKS = ("reacher-easy", "reacher-hard", "point_mass-easy")
 POLICIES = ("lmdp", "local_only", "mppi", "random")
@@ -59,25 +59,28 @@ class DmcBenchmarkConfig(Config):
     mppi_samples: int = 64
 
 
-class LocalOnly:
+class LocalOnly(Policy):
     """The ablation: the local controller from the first step, everywhere (no graph, no look-ahead)."""
 
-    def __init__(self, env: Any) -> None:
-        u = env.unwrapped
-        self.reacher = u.domain == "reacher"
-        gains = dataclasses.replace(PD_GAINS[u.domain], near=1.0)
-        self.pd = JacobianPD.of(u.physics.model.ptr, gains)
-        self.nq = u.physics.model.nq
-        self.target = None if self.reacher else np.array(u.physics.named.model.geom_pos["target", :2])
+    def __init__(self, env: gym.Env) -> None:
+        task = env.unwrapped.task_description()
+        self.reacher = task.region is None
+        gains = dataclasses.replace(PD_GAINS[task.controller], near=1.0)
+        self.pd = JacobianPD.of(env.unwrapped.model, gains)
+        self.nq = env.unwrapped.model.nq
+        self.target = None if self.reacher else np.array(task.region.pos)
 
-    def act(self, obs: Any) -> np.ndarray:
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to seed: the controller is deterministic."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         nq = self.nq
         target = obs[2 * nq :] if self.reacher else self.target
         return self.pd.control(obs[:nq], obs[nq : 2 * nq], target).astype(np.float32)
 
 
-def make_policy(name: str, env: Any, config: DmcBenchmarkConfig) -> Any:
+def make_policy(name: str, env: gym.Env, config: DmcBenchmarkConfig) -> Policy:
     """The policy ``name`` for ``env`` (each is reset with the episode's seed by :func:`episode_returns`)."""
     if name == "lmdp":
         return MuJoCoLMDPPolicy.for_env(env, seed=0)
@@ -90,7 +93,7 @@ def make_policy(name: str, env: Any, config: DmcBenchmarkConfig) -> Any:
     raise ValueError(f"unknown policy {name!r}; choose from {POLICIES}")
 
 
-def _lookahead(policy: Any, steps: int) -> float:
+def _lookahead(policy: Policy, steps: int) -> float:
     if isinstance(policy, MuJoCoLMDPPolicy):
         return policy.decisions * policy.lookahead_per_decision() / steps
     if isinstance(policy, MPPIPolicy):
@@ -129,18 +132,7 @@ def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
                 out["graph"][task] = {"scene": policy.graph.name, "cells": int(policy.graph.n)} | {
                     k: rep.get(k) for k in ("self_loop_share", "drift_max_cells")
                 }
-            hits = np.zeros(len(env_seeds), dtype=np.int64)
-            first = np.full(len(env_seeds), -1, dtype=np.int64)
-
-            def on_step(e: int, t: int, r: float, hits=hits, first=first) -> None:
-                if r >= HIT:
-                    hits[e] += 1
-                    if first[e] < 0:
-                        first[e] = t
-
-            t0 = time.perf_counter()
-            res = episode_returns(env, policy, env_seeds, max_steps=config.max_steps, on_step=on_step)
-            wall = time.perf_counter() - t0
+            res, hits, first, wall = _episodes(env, policy, env_seeds, config.max_steps)
             R = res["returns"]
             out["returns"][task][name] = {
                 "mean": float(R.mean()),
@@ -158,14 +150,32 @@ def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
                 out["local_share"][task] = policy.local_steps / steps
             spent.setdefault(name, []).append(res["seconds_per_step"] * steps)
             spent.setdefault(name + "/steps", []).append(steps)
-            if hasattr(policy, "close"):
-                policy.close()
+            policy.close()
         env.close()
     out["seconds_per_step"] = {
         name: float(sum(spent[name]) / max(1, sum(spent[name + "/steps"]))) for name in config.policies
     }
     out["load_average_end"] = list(os.getloadavg())
     return out
+
+
+def _episodes(
+    env: gym.Env, policy: Policy, env_seeds: list[int], max_steps: int | None
+) -> tuple[dict, np.ndarray, np.ndarray, float]:
+    """:func:`episode_returns` of ``policy``, the steps in the target and the first of them per episode,
+    and the wall time."""
+    hits = np.zeros(len(env_seeds), dtype=np.int64)
+    first = np.full(len(env_seeds), -1, dtype=np.int64)
+
+    def on_step(e: int, t: int, r: float) -> None:
+        if r >= HIT:
+            hits[e] += 1
+            if first[e] < 0:
+                first[e] = t
+
+    t0 = time.perf_counter()
+    res = episode_returns(env, policy, env_seeds, max_steps=max_steps, on_step=on_step)
+    return res, hits, first, time.perf_counter() - t0
 
 
 CONFIG = DmcBenchmarkConfig()
