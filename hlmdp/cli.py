@@ -7,7 +7,7 @@ line, exit status 130 / 143, worker processes ended and no half-written file; an
 says whether rerunning the same command resumes it.
 
 Subcommands owned by other modules are attached lazily: a module that provides
-``add_arguments(parser)`` and ``main(args) -> int`` (``hlmdp.mujoco.demo``, ``hlmdp.evaluate``).
+``add_arguments(parser)`` and ``main(args) -> int`` (``hlmdp.experiments.mujoco_demo``, ``hlmdp.evaluate``).
 """
 
 from __future__ import annotations
@@ -32,7 +32,10 @@ from hlmdp.utils import PathError, output_dir, output_file, quiet_progress
 __all__ = ["main"]
 
 _PLUGINS = {
-    "demo": ("hlmdp.mujoco.demo", "run a MuJoCo scene end to end (graph, solve, execute, render)"),
+    "demo": (
+        "hlmdp.experiments.mujoco_demo",
+        "run a MuJoCo scene end to end (graph, solve, execute, render)",
+    ),
     "evaluate": ("hlmdp.evaluate", "evaluate a policy in a registered gymnasium environment"),
 }
 
