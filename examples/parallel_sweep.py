@@ -41,10 +41,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--quick", action="store_true", help="2 seeds x 10 episodes per task")
     parser.add_argument("--out", default="results/sweep", help="folder of the per-cell JSON files")
     add_backend_arguments(parser, what="the cells")
+    parser.set_defaults(backend="process")  # this script is about spreading work: a local pool by default
     args = parser.parse_args(argv)
     backend = Backend.from_args(args)
-    if backend.kind == "serial":  # this script is about spreading work: default to a local process pool
-        backend = Backend("process", args.workers)
     seeds, epochs = (range(2), 10) if args.quick else (range(8), 150)
 
     cells = {
