@@ -56,6 +56,8 @@ def as_generator(seed: int | np.random.Generator | np.random.SeedSequence | None
     """Normalise ``int | Generator | SeedSequence | None`` to a ``numpy.random.Generator`` (no global state)."""
     if isinstance(seed, np.random.Generator):
         return seed
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed}")
     if seed is None or isinstance(seed, int | np.integer | np.random.SeedSequence):
         return np.random.default_rng(seed)
     raise TypeError(f"seed must be an int, numpy Generator, SeedSequence or None, got {type(seed).__name__}")
@@ -364,6 +366,7 @@ def smooth(x: ArrayLike, k: int = 10, axis: int = -1) -> np.ndarray:
 
     ``x_hat[i]`` is the mean of ``x[max(i - k//2, 0) : min(i + k//2, n - 1) + 1]``.
     """
+    k = check_count("k (the smoothing window)", k, 1)
     x = np.moveaxis(np.asarray(x, dtype=np.float64), axis, -1)
     n = x.shape[-1]
     h = k // 2

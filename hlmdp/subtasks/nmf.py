@@ -121,7 +121,7 @@ class SubtaskNMF(TransformerMixin, BaseEstimator):
         tags.input_tags.sparse = True  # densified: Z's blocks are dense after one solve anyway
         return tags
 
-    def _validated(self, Z: Any, *, reset: bool) -> np.ndarray:
+    def _validated(self, Z: ArrayLike, *, reset: bool) -> np.ndarray:
         Z = check_nonneg_matrix(Z.toarray() if sp.issparse(Z) else Z, "Z")
         return validate_data(self, Z, reset=reset)
 
@@ -131,7 +131,9 @@ class SubtaskNMF(TransformerMixin, BaseEstimator):
             raise ValueError(f"n_components must be an int in 1..min(Z.shape)={min(Z.shape)}, got {k!r}")
         return int(k)
 
-    def _start(self, Z: np.ndarray, k: int, D0: Any, W0: Any, D_init: Any) -> dict[str, np.ndarray]:
+    def _start(
+        self, Z: np.ndarray, k: int, D0: ArrayLike | None, W0: ArrayLike | None, D_init: ArrayLike | None
+    ) -> dict[str, np.ndarray]:
         """scikit-learn's custom start ``{"W": D, "H": W}`` from ``fit``'s arguments, or ``{}``."""
         if (D0 is None) != (W0 is None):
             raise ValueError("give both D0 and W0 (a custom start) or neither")
@@ -163,7 +165,13 @@ class SubtaskNMF(TransformerMixin, BaseEstimator):
             )
 
     def fit(
-        self, Z: Any, y: None = None, *, D0: Any = None, W0: Any = None, D_init: Any = None
+        self,
+        Z: ArrayLike,
+        y: None = None,
+        *,
+        D0: ArrayLike | None = None,
+        W0: ArrayLike | None = None,
+        D_init: ArrayLike | None = None,
     ) -> SubtaskNMF:
         """Factorise ``Z`` (``(n_interior, n_tasks)``, non-negative). Returns ``self``.
 
@@ -191,11 +199,11 @@ class SubtaskNMF(TransformerMixin, BaseEstimator):
         self._warn_max_iter(self.n_iter_, "fit")
         return self
 
-    def fit_transform(self, Z: Any, y: None = None, **fit_params: Any) -> np.ndarray:
+    def fit_transform(self, Z: ArrayLike, y: None = None, **fit_params: Any) -> np.ndarray:
         """Fit (``fit_params`` as :meth:`fit`) and return ``D_``."""
         return self.fit(Z, y, **fit_params).D_
 
-    def transform(self, Z: Any) -> np.ndarray:
+    def transform(self, Z: ArrayLike) -> np.ndarray:
         """``(n_states, k)`` non-negative ``D`` with ``Z ~ D W_`` for rows ``Z`` over the fitted tasks.
 
         The same loss and updates as :meth:`fit`, with ``W_`` held fixed (scikit-learn's ``NMF.transform``).
@@ -209,7 +217,7 @@ class SubtaskNMF(TransformerMixin, BaseEstimator):
         self._warn_max_iter(n_iter, "transform")
         return D
 
-    def inverse_transform(self, D: Any) -> np.ndarray:
+    def inverse_transform(self, D: ArrayLike) -> np.ndarray:
         """``D W_``: desirabilities over the fitted tasks from ``(n_states, k)`` subtask coordinates."""
         check_is_fitted(self, "W_")
         D = np.asarray(D, dtype=np.float64)
