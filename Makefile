@@ -35,7 +35,7 @@ demo: $(STAMP) osmesa
 
 # The Ray and Dask tests share one local 2-CPU cluster per test session (tests/parallel/conftest.py).
 test: $(STAMP) osmesa
-	$(PY) -m pytest -q -n 2
+	$(PY) -m pytest -q -n 2 --dist worksteal
 
 # The documentation site (docs/, Sphinx): warnings are errors; the API pages are generated from the package.
 docs: $(DOCS_STAMP) osmesa

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -76,6 +77,22 @@ def _start(argv, env):
         [sys.executable, "-m", "hlmdp", *argv], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, start_new_session=True, preexec_fn=_foreground,  # its own process group, as a terminal's job
     )  # fmt: skip
+
+
+def _wait_for_handler(p, timeout=120.0):
+    """Wait until process ``p`` catches SIGTERM (its ``SigCgt`` mask in ``/proc``): the CLI's handlers are in
+    (it sets SIGINT's with SIGTERM's; Python's own SIGINT handler is there from start-up, so it tells nothing)."""
+    sig = signal.SIGTERM
+    t0 = time.monotonic()
+    while True:
+        status = Path(f"/proc/{p.pid}/status").read_text() if p.poll() is None else ""
+        caught = [int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:")]
+        if caught and caught[0] >> (sig - 1) & 1:
+            return
+        if p.poll() is not None or time.monotonic() - t0 > timeout:
+            p.kill()
+            pytest.fail(f"the command ended or stalled before it caught signal {sig}: {p.communicate()}")
+        time.sleep(0.1)
 
 
 def _wait_for(paths, p, timeout=120.0):
@@ -162,7 +179,8 @@ def test_other_commands_get_the_same_handler(tmp_path, sig, status):
     env = {**os.environ, "CI": "true"}
     argv = ["evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "100000", "--seeds", "1"]
     p = _start([*argv, "--json", str(tmp_path / "r.json")], env)
-    time.sleep(8)  # imports, then well into the episodes
+    _wait_for_handler(p)  # a fixed sleep raced the imports under load: the default action killed it
+    time.sleep(1)  # well into the episodes
     assert p.poll() is None, p.communicate()
     os.killpg(p.pid, sig)
     _, err = p.communicate(timeout=60)
