@@ -210,3 +210,55 @@ def test_simulator_states_at_a_velocity(setup):
         np.testing.assert_array_equal(s[:, sim.qpos], starts[:2])
         np.testing.assert_array_equal(s[:, sim.qvel], 0.5)
         assert np.all(sim.states_at(starts[:2])[:, sim.qvel] == 0)
+
+
+def test_greedy_falls_back_to_the_best_of_all_samples_when_no_successor_is_well_sampled(setup):
+    # min_count above every graph count: no look-ahead sample lands in a well-sampled successor, so greedy
+    # must rank all K samples by z (not take an arbitrary one, e.g. the first, among -inf ranks)
+    g, _, task, starts = setup
+    z, cr, K = task.z, g.model.actuator_ctrlrange, 8
+    assert g.counts.max() < 10**6
+    with Simulator(g.model, nthread=1) as sim:
+        states = sim.states_at(starts)
+        ctrl, _ = choose_controls(
+            g, task, states, opts("greedy", K, min_count=10**6), rng=np.random.default_rng(2), sim=sim
+        )
+        ck = np.random.default_rng(2).uniform(cr[:, 0], cr[:, 1], size=(len(starts), K, 2))
+        land = g.locate(sim.macro(np.repeat(states, K, 0), ck.reshape(-1, 2), 10, 15)[:, sim.qpos])
+        land = land.reshape(len(starts), K)
+        got = g.locate(sim.macro(states, ctrl, 10, 15)[:, sim.qpos])
+    best = z[land].max(axis=1)
+    # the test has teeth: for some states the first sample is not the best one
+    assert np.any(z[land[:, 0]] < best)
+    np.testing.assert_array_equal(z[got], best)
+
+
+@pytest.mark.parametrize("executor", ["greedy", "target"])
+def test_policy_holds_for_hold_steps_then_brakes_for_brake_steps(setup, executor):
+    # physics-step policy: each macro-step is the chosen control for exactly `hold` env steps, then zero
+    # control for exactly `brake` steps, then a new decision (the schedule the graph was sampled with)
+    from hlmdp.policies import MuJoCoLMDPPolicy
+
+    g, _, _, starts = setup
+    hold, brake = g.settings.hold, g.settings.brake
+    pol = MuJoCoLMDPPolicy(g, region=GOAL, executor=opts(executor, 8, verify=False), seed=7)
+    obs = np.concatenate([starts[0], (0.0, 0.0)])
+    for macro in range(3):
+        out = np.array([pol.control(obs) for _ in range(hold + brake)])
+        assert pol.decisions == macro + 1
+        assert np.all(np.any(out[:hold] != 0, axis=1)), f"macro-step {macro}: a zero control while holding"
+        np.testing.assert_array_equal(out[:hold], np.repeat(out[:1], hold, axis=0))
+        np.testing.assert_array_equal(out[hold:], 0.0)
+
+
+def test_receding_policy_decides_every_hold_steps_and_never_brakes(setup):
+    from hlmdp.policies import MuJoCoLMDPPolicy
+
+    g, _, _, starts = setup
+    hold = g.settings.hold
+    pol = MuJoCoLMDPPolicy(g, region=GOAL, executor=opts("receding", 4), seed=7)
+    obs = np.concatenate([starts[0], (0.0, 0.0)])
+    for macro in range(3):
+        out = np.array([pol.control(obs) for _ in range(hold)])
+        assert pol.decisions == macro + 1
+        np.testing.assert_array_equal(out, np.repeat(out[:1], hold, axis=0))
