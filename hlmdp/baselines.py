@@ -79,10 +79,12 @@ class TaskReward:
     def __post_init__(self) -> None:
         if self.domain not in _DOMAINS:
             raise ValueError(f"domain must be one of {_DOMAINS}, got {self.domain!r}")
-        if not self.bound > 0:
-            raise ValueError(f"bound must be > 0, got {self.bound!r}")
-        if not self.shaping >= 0:
-            raise ValueError(f"shaping must be >= 0, got {self.shaping!r}")
+        if not 0 < self.bound < np.inf:
+            raise ValueError(f"bound must be a finite number > 0, got {self.bound!r}")
+        if not 0 <= self.shaping < np.inf:
+            raise ValueError(f"shaping must be a finite number >= 0, got {self.shaping!r}")
+        if self.target is not None and not np.isfinite(np.asarray(self.target, dtype=np.float64)).all():
+            raise ValueError(f"target must be a finite (x, y) or None, got {self.target!r}")
 
     def position(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
         """``(E, 2)`` world (x, y) of the effector (reacher fingertip, point mass) for ``(E, nq)`` ``qpos``."""
@@ -169,10 +171,12 @@ class MPPIPolicy(Policy):
         self.samples = check_count("samples", samples, 1)
         self.iterations = check_count("iterations", iterations, 1)
         nthread = check_count("nthread", nthread, 0)
-        if not noise > 0:
-            raise ValueError(f"noise must be > 0, got {noise!r}")
-        if not temperature >= 0:
-            raise ValueError(f"temperature must be >= 0 (0: random shooting), got {temperature!r}")
+        if not 0 < noise < np.inf:
+            raise ValueError(f"noise must be a finite number > 0, got {noise!r}")
+        if not 0 <= temperature < np.inf:
+            raise ValueError(
+                f"temperature must be a finite number >= 0 (0: random shooting), got {temperature!r}"
+            )
         self.noise, self.temperature = float(noise), float(temperature)
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
@@ -246,6 +250,8 @@ class MPPIPolicy(Policy):
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape != (self.n_obs,):
             raise ValueError(f"observation must have shape ({self.n_obs},), got {obs.shape}")
+        if not np.isfinite(obs).all():
+            raise ValueError(f"observation must be finite, got {obs.tolist()}")
         if self._pool is None:
             raise RuntimeError("MPPIPolicy is closed")
         target = obs[self.nq + self.nv :] if self.reward.target is None else np.asarray(self.reward.target)
@@ -297,6 +303,9 @@ def episode_returns(
     if max_steps is not None:
         check_count("max_steps", max_steps, 1)
     policy = as_policy(policy)
+    bad = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0]
+    if bad:
+        raise ValueError(f"seeds must be integers >= 0, got {bad[0]!r}")
     seeds = [int(s) for s in seeds]
     returns, lengths, spent = np.zeros(len(seeds)), np.zeros(len(seeds), dtype=np.int64), 0.0
     for e, seed in enumerate(seeds):

@@ -32,6 +32,13 @@ __all__ = ["UNDERFLOW", "Desirability"]
 UNDERFLOW = 1e-250
 
 
+def _refuse(bad: np.ndarray, values: np.ndarray, what: str) -> None:
+    """``ValueError`` naming the first entry of ``values`` flagged ``bad``."""
+    idx = np.flatnonzero(bad)
+    if idx.size:
+        raise ValueError(f"{what}, got {values[idx[0]]} at state {int(idx[0])} ({idx.size} such entries)")
+
+
 class Desirability:
     """The desirability of one task on an LMDP: ``log z`` always, ``z`` where it does not underflow.
 
@@ -39,9 +46,14 @@ class Desirability:
 
     Args:
         lmdp: the :class:`~hlmdp.lmdp.LMDP` the task lives on.
-        log_z: ``(n_states,)`` ``log z`` (``-inf`` where ``z = 0``); no NaN.
+        log_z: ``(n_states,)`` ``log z``: finite, or ``-inf`` where ``z = 0`` (no goal reachable from that
+            state); never NaN or ``+inf``, and finite somewhere.
         z: ``(n_states,)`` ``z``, finite and non-negative, or None where it underflows (then every plan
             uses ``log_z``).
+
+    Raises:
+        ValueError: a wrong shape, NaN or infinite ``z``, NaN or ``+inf`` ``log_z``, or a task no state
+            reaches (``z = 0`` everywhere).
 
     Attributes:
         lmdp, z, log_z: as given (read-only arrays, copied from the caller's).
@@ -51,12 +63,18 @@ class Desirability:
         if not isinstance(lmdp, LMDP):
             raise TypeError(f"lmdp must be an hlmdp.LMDP, got {type(lmdp).__name__}")
         self.lmdp = lmdp
-        self.log_z = self._checked(log_z, "log_z")
-        if np.isnan(self.log_z).any():
-            raise ValueError("log_z has NaN entries")
         self.z = None if z is None else self._checked(z, "z")
-        if self.z is not None and (not np.isfinite(self.z).all() or (self.z < 0).any()):
-            raise ValueError("z must be finite and non-negative")
+        if self.z is not None:
+            _refuse(~(np.isfinite(self.z) & (self.z >= 0)), self.z, "z must be finite and >= 0")
+        self.log_z = self._checked(log_z, "log_z")
+        # -inf is z = 0 (no goal reachable from that state); +inf and NaN are no desirability at all
+        _refuse(np.isnan(self.log_z), self.log_z, "log_z has NaN entries")
+        _refuse(self.log_z == np.inf, self.log_z, "log_z must be a number or -inf (z = 0)")
+        if not np.isfinite(self.log_z).any():
+            raise ValueError(
+                "the task's z is 0 (log_z = -inf) at every state: no state reaches the goal; "
+                "check the task's q_B (at least one boundary state needs q_B > 0)"
+            )
 
     def _checked(self, values: np.ndarray, name: str) -> np.ndarray:
         a = np.array(values, dtype=np.float64)  # a copy: the caller's array is never written or aliased

@@ -45,6 +45,9 @@ class DemoSettings(Protocol):
     def n_episodes(self) -> int: ...
 
 
+SUBTASK_CELLS = 5000  # NMF subtasks factor the dense (n, n) task basis: graphs of this many cells at most
+
+
 def solve_tasks(graph: CellGraph, r1: Region, r2: Region, names: tuple[str, str], solver: str) -> dict:
     """Solve both tasks at once, re-solve the first, and compose their OR zero-shot (Eqn 3.2)."""
     lm = graph.lmdp
@@ -207,7 +210,7 @@ def subtasks(graph: CellGraph, sc: Scene, k: int, *, seed: int) -> tuple[dict, n
     inside rooms are compared with the rooms (adjusted Rand index; 1 = the rooms exactly). Returns the
     numbers and the ``(n,)`` labels.
     """
-    if graph.n > 5000:
+    if graph.n > SUBTASK_CELLS:
         raise ValueError(f"NMF subtasks need the dense {graph.n} x {graph.n} task basis; use --subtasks 0")
     t0 = time.perf_counter()
     basis = TaskBasis.from_lmdp(graph.lmdp)

@@ -41,6 +41,7 @@ from typing import Literal
 import numpy as np
 
 from hlmdp.experiment import Config, Experiment, SettingsError
+from hlmdp.experiments._demo_checks import check_sizes
 from hlmdp.experiments._demo_figures import subtask_figures, write_figures
 from hlmdp.experiments._demo_steps import execute_all, reach_and_hold, solve_tasks, subtasks
 from hlmdp.mujoco.cache import cache_dir
@@ -401,12 +402,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def check(cfg: DemoConfig, out: str | Path) -> Path:
     """Check everything a run needs before it starts: the scene's tasks, the discretisation overrides,
-    ``$HLMDP_THREADS``, ``$HLMDP_CACHE`` and the output folder (created). ``ValueError`` names the bad one."""
+    the run's size (:func:`check_sizes`), ``$HLMDP_THREADS``, ``$HLMDP_CACHE`` and the output folder
+    (created). ``ValueError`` names the bad one."""
     sc = scene(cfg.scene)
     _tasks(sc, cfg)
-    sc.settings(**_overrides(sc, cfg))
-    if cfg.nthread is None:
-        mujoco_threads()
+    try:
+        settings = sc.settings(**_overrides(sc, cfg))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"--cells / --samples: {err}") from None
+    threads = mujoco_threads() if cfg.nthread is None else max(cfg.nthread, 1)
+    check_sizes(cfg, settings, threads)
     if cfg.cache:
         cache_dir()
     return output_dir(out, what="--out folder")
@@ -431,6 +436,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"hlmdp demo: {err}", file=sys.stderr)
         return 2
     print(format_table(summary))
+    if summary["graph"]["from_cache"] and cfg.backend.kind != "serial":
+        print(f"hlmdp demo: note: the graph came from the cache (nothing sampled), so --backend "
+              f"{cfg.backend.kind} did nothing; --no-cache samples it again", file=sys.stderr)  # fmt: skip
     for f in written_files(out, summary):
         print(f"wrote {f}")
     print(f"done in {summary['total_s']:.1f} s")

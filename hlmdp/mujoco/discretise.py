@@ -16,6 +16,7 @@ import warnings
 from pathlib import Path
 
 from hlmdp import parallel
+from hlmdp.mujoco.budget import check_graph_budget
 from hlmdp.mujoco.cache import (
     build_lock,
     cache_path,
@@ -86,6 +87,7 @@ def build_graph(
     where = Backend.of(backend)  # validated before the cache lock
     t0 = time.perf_counter()
     model, compiled = compile_spec(xml, source=f"{name} XML")
+    check_graph_budget(settings, model.nq, model.nu, name=name)  # before the grid's arrays exist
     space = CellSpace(model, settings)
     key = canonical_key(compiled, settings)
     if not cache:
@@ -124,6 +126,14 @@ def _sample_graph(
     if space.n == 0:
         raise ValueError(f"{name}: every cell of the grid is blocked by walls")
     serial = where.kind == "serial"
+    threads = (
+        (mujoco_threads() if nthread is None else int(nthread))
+        if serial
+        else (where.workers or os.cpu_count())
+    )
+    check_graph_budget(
+        space.settings, space.grid.d, space.model.nu, name=name, threads=threads or 1, n_cells=space.n
+    )
     work = chunks(xml, space.settings, space.n, nthread=nthread if serial else None)
     # In this process the chunks share the build's cell space; workers compile their own, once each.
     fn = functools.partial(sample_and_count, space=space) if serial else sample_and_count
@@ -139,7 +149,7 @@ def _sample_graph(
         steps_per_s=g.report["physics_steps"] / max(sampling_s, 1e-9),
         backend=where.kind,
         workers=where.workers,
-        nthread=(mujoco_threads() if nthread is None else int(nthread)) if serial else 1,
+        nthread=threads if serial else 1,
     )
     return g
 

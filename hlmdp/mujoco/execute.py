@@ -18,17 +18,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import mujoco
 import numpy as np
 import scipy.sparse as sp
 
 from hlmdp.desirability import Desirability
+from hlmdp.mujoco.budget import check_execution_budget
 from hlmdp.mujoco.executors import ExecutorOptions, check_task, choose_controls
 from hlmdp.mujoco.graph import CellGraph
 from hlmdp.mujoco.scenes import Region
 from hlmdp.mujoco.simulator import Simulator
 from hlmdp.utils import as_generator, check_count, progress
 
-__all__ = ["Episodes", "execute", "random_starts"]
+__all__ = ["Episodes", "execute", "lookahead", "random_starts"]
 
 
 @dataclass
@@ -84,6 +86,7 @@ def random_starts(
 
     Points keep ``settings.margin`` from every cell face, so no start touches a wall.
     """
+    check_count("n", n, 1)
     rng = as_generator(seed)
     ok = np.ones(graph.n, dtype=bool)
     if exclude is not None:
@@ -126,12 +129,11 @@ def execute(
     """
     options = ExecutorOptions.of(executor)
     model = graph.model
-    starts = np.array(starts, dtype=np.float64, ndmin=2)
-    if starts.shape[1] != model.nq:
-        raise ValueError(f"starts must have shape (E, nq={model.nq}), got {starts.shape}")
+    starts = _checked_starts(graph, starts)
     check_count("max_steps", max_steps, 1)
     check_count("record", record, 0)
     task = check_task(graph, options.rule, task)
+    check_execution_budget(len(starts), lookahead(graph, options), _nstate(model), model.nu)
     rng = as_generator(seed)
     hold, brake = graph.settings.hold, graph.settings.brake
     run = _Run(starts, region.contains(model, starts).astype(bool), min(record, len(starts)))
@@ -149,6 +151,44 @@ def execute(
             run.finish(act, region.contains(model, new[:, sim.qpos]))
         final = state[:, sim.qpos].copy()
     return run.episodes(options.executor, graph.counts, (hold + brake) * model.opt.timestep, final)
+
+
+def _nstate(model: mujoco.MjModel) -> int:
+    return mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
+
+def lookahead(graph: CellGraph, options: ExecutorOptions) -> int:
+    """Controls an executor simulates one macro-step ahead per state and decision (1 without look-ahead)."""
+    ex = options.rule
+    if ex.receding:
+        return 3**graph.model.nu + options.n_candidates
+    if ex.lookahead:
+        return options.n_candidates
+    if ex.name == "target" and options.verify:
+        return int(np.diff(graph.cell_start).max())  # every stored control of the cell
+    return 1
+
+
+def _checked_starts(graph: CellGraph, starts: np.ndarray) -> np.ndarray:
+    """``starts`` as a fresh ``(E, nq)`` float array of finite points inside the grid, at least one."""
+    nq = graph.model.nq
+    try:
+        x = np.array(starts, dtype=np.float64, ndmin=2)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"starts must be an (E, nq={nq}) array of numbers: {err}") from None
+    if x.ndim != 2 or x.shape[1] != nq or len(x) == 0:
+        raise ValueError(f"starts must have shape (E, nq={nq}) with E >= 1, got {x.shape}")
+    bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
+    if bad.size:
+        raise ValueError(f"starts must be finite, got {x[bad[0]].tolist()} at row {int(bad[0])}")
+    out = np.flatnonzero(graph.grid.multi(x)[1])
+    if out.size:
+        g = graph.grid
+        raise ValueError(
+            f"starts must lie inside the grid [{g.lo.tolist()}, {g.hi.tolist()}], got {x[out[0]].tolist()} "
+            f"at row {int(out[0])}"
+        )
+    return x
 
 
 class _Run:

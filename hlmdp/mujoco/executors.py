@@ -456,6 +456,11 @@ def choose_controls(
             f"states must have shape (A, nstate={nstate}) ([time, qpos(nq={graph.grid.d}), qvel, ...]), "
             f"got {states.shape}"
         )
+    bad = np.flatnonzero(~np.isfinite(states).all(axis=1))
+    if bad.size:
+        raise ValueError(
+            f"states must be finite, got NaN or inf in state {int(bad[0])}: {states[bad[0]].tolist()}"
+        )
     task = check_task(graph, ex, task)
     if ex.lookahead and sim is None:
         raise ValueError(f"executor {ex.name!r} needs a Simulator (sim=) to look ahead")

@@ -9,6 +9,7 @@ states of the free ones, are the :class:`hlmdp.mujoco.cells.CellSpace` of a mode
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,35 +60,71 @@ class GridSettings:
         width = (np.array(hi) - np.array(lo)) / np.array(cells)
         for name, least in (("hold", 1), ("brake", 0), ("samples", 1), ("chunk", 1)):
             self._set(name, check_count(name, getattr(self, name), least))
+        for name in ("alpha", "cost", "margin"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float | np.number)
+                or not np.isfinite(value)
+            ):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
         if not self.alpha > 0:
             raise ValueError(f"alpha must be > 0 (shadow exits need positive probability), got {self.alpha}")
         if not self.cost >= 0:
             raise ValueError(f"cost must be >= 0 (r_I = -cost <= 0), got {self.cost}")
-        if not 0 <= self.margin < width.min() / 2:
-            raise ValueError(
-                f"margin must be in [0, half the smallest cell = {width.min() / 2:.4g}), got {self.margin}"
-            )
+        self._check_margin(cells, lo, hi, width)
         for name, value in (("cells", cells), ("lo", lo), ("hi", hi), ("wrap", wrap)):
             self._set(name, value)
         self._set("margin", float(self.margin))
         self._set("alpha", float(self.alpha))
         self._set("cost", float(self.cost))
         self._set("walls", bool(self.walls))
-        self._set("seed", int(self.seed))
+        self._set("seed", check_count("seed", self.seed, 0))
+
+    def _check_margin(
+        self, cells: tuple[int, ...], lo: tuple[float, ...], hi: tuple[float, ...], width: np.ndarray
+    ) -> None:
+        """``margin`` in ``[0, half the smallest cell)``; a grid too fine for it names the most cells each
+        dimension allows (a cell must be wider than ``2 * margin``, or no start box is left)."""
+        if self.margin < 0:
+            raise ValueError(f"margin must be >= 0, got {self.margin}")
+        if self.margin < width.min() / 2:
+            return
+        most = [max(1, math.ceil((h - l_) / (2 * self.margin)) - 1) for l_, h in zip(lo, hi, strict=True)]
+        too = [k for k in range(len(cells)) if cells[k] > most[k]]
+        if not too:  # margin itself at least half of every cell (e.g. most = cells = 1)
+            raise ValueError(
+                f"margin must be in [0, half the smallest cell = {width.min() / 2:.4g}), got {self.margin}"
+            )
+        raise ValueError(
+            f"cells={cells} is too fine for the start margin {self.margin:g}: at most {tuple(most)} cells per "
+            f"dimension (margin must be in [0, half the smallest cell = {width.min() / 2:.4g})), or a smaller margin"
+        )
 
     def _set(self, name: str, value: object) -> None:
         object.__setattr__(self, name, value)  # normalising the fields of a frozen dataclass
 
     def _grid_fields(self) -> tuple[tuple[int, ...], tuple[float, ...], tuple[float, ...], tuple[bool, ...]]:
         """``cells``, ``lo``, ``hi``, ``wrap`` as tuples of one entry per dimension, checked."""
+        raw = list(np.atleast_1d(np.asarray(self.cells, dtype=object)))
+        bad = [c for c in raw if isinstance(c, bool | np.bool_) or not isinstance(c, int | np.integer)]
+        if bad or not raw:
+            raise TypeError(
+                f"cells must be a non-empty sequence of integers such as (24, 24), got {self.cells!r}"
+            )
+        cells = tuple(int(c) for c in raw)
         try:
-            cells = tuple(int(c) for c in np.atleast_1d(self.cells))
             lo = tuple(float(x) for x in np.atleast_1d(self.lo))
             hi = tuple(float(x) for x in np.atleast_1d(self.hi))
         except (TypeError, ValueError) as err:
-            raise TypeError(f"cells, lo and hi must be sequences of numbers: {err}") from None
+            raise TypeError(f"lo and hi must be sequences of numbers: {err}") from None
         d = len(cells)
-        wrap = (False,) * d if self.wrap is None else tuple(bool(w) for w in np.atleast_1d(self.wrap))
+        wrap = (
+            (False,) * d if self.wrap is None else tuple(np.atleast_1d(np.asarray(self.wrap, dtype=object)))
+        )
+        if not all(isinstance(w, bool | np.bool_) for w in wrap):
+            raise TypeError(f"wrap must be a sequence of bools (True: an unlimited hinge), got {self.wrap!r}")
+        wrap = tuple(bool(w) for w in wrap)
         if not (len(lo) == len(hi) == len(wrap) == d):
             raise ValueError(
                 f"cells, lo, hi and wrap need one entry per dimension: got {d}, {len(lo)}, {len(hi)}, {len(wrap)}"

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from hlmdp.utils import mujoco_threads
+from hlmdp.utils import check_count, max_workers, mujoco_threads
 
 __all__ = ["CHUNK", "Simulator", "capture_mujoco_warnings", "is_instability"]
 
@@ -60,7 +60,11 @@ class Simulator:
 
     def __init__(self, model: mujoco.MjModel, *, nthread: int | None = None) -> None:
         self.model = model
-        self.nthread = mujoco_threads() if nthread is None else int(nthread)
+        self.nthread = mujoco_threads() if nthread is None else check_count("nthread", nthread, 0)
+        if self.nthread > max_workers():  # one MjData per thread: a huge count would exhaust memory
+            raise ValueError(
+                f"nthread must be at most {max_workers()} (4 per CPU, at least 32), got {nthread}"
+            )
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(model, self.spec)
         self.qpos = slice(1, 1 + model.nq)

@@ -115,8 +115,8 @@ class MuJoCoLMDPPolicy(Policy):
             raise ValueError(
                 "a goal region is needed (or reacher=True to read the target from the observation)"
             )
-        if reacher and not radius > 0:
-            raise ValueError(f"radius must be > 0, got {radius!r}")
+        if reacher and not 0 < radius < np.inf:
+            raise ValueError(f"radius must be a finite number > 0, got {radius!r}")
         self.graph = graph
         self.model = graph.model
         self.nq = graph.grid.d
@@ -282,6 +282,8 @@ class MuJoCoLMDPPolicy(Policy):
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape != (self.n_obs,):
             raise ValueError(f"observation must have shape ({self.n_obs},), got {obs.shape}")
+        if not np.isfinite(obs).all():
+            raise ValueError(f"observation must be finite, got {obs.tolist()}")
         prev = self._task_key
         task = self.desirability(obs[2 * self.nq :] if self.reacher else None)
         if self.reacher and prev is not None and self._task_key != prev:

@@ -23,14 +23,22 @@ GRID_TASK_OPTIONS = frozenset({"goals", "goal_states", "destination"})  # reset 
 
 
 def _state(obs: Observation, n: int) -> int:
-    s = int(obs)
-    if not 0 <= s < n:
-        raise ValueError(f"observation {s} is not a state of this policy (states 0..{n - 1})")
-    return s
+    """The state of a ``Discrete`` observation: an integer in ``0..n-1`` (2.7 is no state, not state 2)."""
+    return int(_states(np.asarray(obs).reshape(1), n)[0])
 
 
 def _states(obs: np.ndarray, n: int) -> np.ndarray:
-    s = np.asarray(obs).astype(np.int64).ravel()
+    """``(B,)`` states of a batch of ``Discrete`` observations, each an integer in ``0..n-1``."""
+    a = np.asarray(obs).ravel()
+    if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+        raise ValueError(f"observations must be integer states 0..{n - 1}, got {a[:4].tolist()} ({a.dtype})")
+    if np.issubdtype(a.dtype, np.floating):
+        off = np.flatnonzero(~np.isfinite(a) | (a != np.round(a)))
+        if off.size:
+            raise ValueError(
+                f"observation {a[off[0]]} is not a state of this policy (integer states 0..{n - 1})"
+            )
+    s = a.astype(np.int64)
     if s.size and (s.min() < 0 or s.max() >= n):
         bad = int(s[(s < 0) | (s >= n)][0])
         raise ValueError(f"observation {bad} is not a state of this policy (states 0..{n - 1})")
@@ -55,6 +63,8 @@ class QLearningPolicy(BatchPolicy):
         self.Q = np.array(Q, dtype=np.float64)
         if self.Q.ndim != 2:
             raise ValueError(f"Q must be (n_states, n_actions), got shape {self.Q.shape}")
+        if not np.isfinite(self.Q).all():
+            raise ValueError("Q must be finite, got NaN or inf entries")
         self.counts = np.ones(self.Q.shape, dtype=np.int64) if counts is None else np.asarray(counts)
         if self.counts.shape != self.Q.shape:
             raise ValueError(f"counts must have Q's shape {self.Q.shape}, got {self.counts.shape}")
