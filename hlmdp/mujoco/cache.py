@@ -20,6 +20,7 @@ import io
 import json
 import os
 import re
+import stat
 import sys
 import time
 import types
@@ -36,7 +37,7 @@ from hlmdp.mujoco.graph import SAMPLE_FIELDS, CellGraph, cell_lmdp
 from hlmdp.mujoco.grid import GridSettings
 from hlmdp.mujoco.mjcf import compiled_xml
 from hlmdp.mujoco.sampling import RNG_SCHEME
-from hlmdp.utils import atomic_path
+from hlmdp.utils import atomic_path, open_regular
 
 __all__ = [
     "FORMAT_VERSION",
@@ -171,7 +172,9 @@ def _acquire(fcntl: types.ModuleType, lock: Path, path: Path, limit: float, poll
     t0 = time.monotonic()
     told = False
     while True:
-        fh = open(lock, "a+")  # closed below, or by build_lock when the lock is released
+        # never through a link, onto a device or a FIFO (truncating it below would empty the link's target);
+        # closed below, or by build_lock when the lock is released
+        fh = open_regular(lock, "a+", what="graph lock file")
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -250,7 +253,10 @@ def clean_temp_files(path: Path, *, max_age: float = STALE_TEMP_S) -> list[Path]
     mine = f".{path.stem}."
     for tmp in path.parent.glob(".*.npz"):
         try:
-            old = now - tmp.stat().st_mtime > max_age
+            st = tmp.lstat()
+            if not stat.S_ISREG(st.st_mode):  # a link, folder or FIFO of that name is none of ours
+                continue
+            old = now - st.st_mtime > max_age
             if tmp.name.startswith(mine) or old:
                 tmp.unlink()
                 removed.append(tmp)

@@ -34,7 +34,7 @@ from hlmdp.mujoco.sampling import DivergenceError, chunks
 from hlmdp.mujoco.scenes import read_model
 from hlmdp.mujoco.scenes import scene as get_scene
 from hlmdp.parallel import Backend
-from hlmdp.utils import mujoco_threads
+from hlmdp.utils import check_regular, mujoco_threads
 
 __all__ = ["build_graph", "discretise"]
 
@@ -101,7 +101,8 @@ def _cached_graph(
     space: CellSpace, xml: str, *, name: str, key: str, nthread: int | None, where: Backend, t0: float
 ) -> CellGraph:
     """The graph from the disk cache, or sampled and saved there (timings since ``t0`` in its report)."""
-    path = cache_path(name, key)
+    # a link, device, FIFO or folder at the cache path is never read (a FIFO would block) nor replaced
+    path = check_regular(cache_path(name, key), what="graph cache file")
     # One builder per graph on this machine: a concurrent build of the same graph (e.g. seeds of an
     # experiment on a process pool) waits for it and then loads the cached file.
     with build_lock(path):

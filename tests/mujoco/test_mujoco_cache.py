@@ -134,3 +134,53 @@ def test_divergent_physics_stops_the_build_without_a_log_file(cache, tmp_path, m
         ]
         < 0.1
     )
+
+
+def test_a_link_at_the_lock_path_never_has_its_target_truncated(tmp_path):
+    precious = tmp_path / "precious.txt"
+    precious.write_text("data that must survive")
+    path = tmp_path / "g.npz"
+    lock = tmp_path / "g.npz.lock"
+    lock.symlink_to(precious)
+    with pytest.raises(ValueError, match=r"graph lock file .*g\.npz\.lock' is a symbolic link"):
+        with build_lock(path, timeout=1):
+            pass
+    assert precious.read_text() == "data that must survive"
+    assert lock.is_symlink()  # refused, not replaced behind the user's back
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_a_fifo_or_folder_at_the_lock_path_is_refused_without_waiting(tmp_path, kind):
+    lock = tmp_path / "g.npz.lock"
+    os.mkfifo(lock) if kind == "fifo" else lock.mkdir()
+    with pytest.raises(ValueError, match=r"graph lock file .* is a (FIFO|folder)"):
+        with build_lock(tmp_path / "g.npz", timeout=1):
+            pass
+
+
+@pytest.mark.parametrize("kind", ["link", "fifo", "folder"])
+def test_what_is_not_a_regular_file_at_the_cache_path_is_never_read_or_replaced(cache, kind):
+    s = tiny_settings(samples=4)
+    path = cache_path("tiny", cache_key(TINY, s))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    target = cache / "elsewhere.npz"
+    target.write_bytes(b"not ours")
+    {"link": lambda: path.symlink_to(target), "fifo": lambda: os.mkfifo(path), "folder": path.mkdir}[kind]()
+    with pytest.raises(ValueError, match=r"graph cache file .* is a (symbolic link|FIFO|folder)"):
+        build_graph(TINY, s, name="tiny", nthread=1)
+    assert target.read_bytes() == b"not ours"
+
+
+def test_temp_file_cleanup_removes_only_regular_files(cache):
+    s = tiny_settings(samples=4)
+    path = cache_path("tiny", cache_key(TINY, s))
+    path.parent.mkdir(parents=True)
+    keep = cache / "keep.txt"
+    keep.write_text("keep")
+    link = path.parent / f".{path.stem}.link.npz"  # named like one of our temp files, but a link
+    link.symlink_to(keep)
+    folder = path.parent / ".other-0123456789abcdef.dir.npz"
+    folder.mkdir()
+    os.utime(folder, (time.time() - 3600, time.time() - 3600))
+    build_graph(TINY, s, name="tiny", nthread=1)
+    assert path.exists() and link.is_symlink() and folder.is_dir() and keep.read_text() == "keep"
