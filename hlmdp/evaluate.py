@@ -35,7 +35,7 @@ from hlmdp.envs.descriptions import MuJoCoTask
 from hlmdp.envs.registry import DMC_ENV_IDS, MUJOCO_ENV_IDS
 from hlmdp.parallel import Backend, add_backend_arguments
 from hlmdp.policies import BatchPolicy, Policy, as_policy
-from hlmdp.utils import output_file, progress, write_json
+from hlmdp.utils import available_memory, output_file, progress, write_json
 
 __all__ = ["add_arguments", "evaluate", "evaluate_vec", "main"]
 
@@ -277,8 +277,12 @@ def _policy_factory(name: str, train_episodes: int, sampling: Backend | None = N
 def _options(text: str | None, flag: str = "--options") -> dict | None:
     if text is None:
         return None
+
+    def no_nan(name: str) -> float:
+        raise ValueError(f"{flag} must hold finite numbers, got {name}")
+
     try:
-        opts = json.loads(text)
+        opts = json.loads(text, parse_constant=no_nan)  # json takes NaN and Infinity unless told not to
     except json.JSONDecodeError as err:
         raise ValueError(f"{flag} must be a JSON object: {err}") from None
     if not isinstance(opts, dict):
@@ -310,11 +314,29 @@ def _check_id(env_id: str) -> None:
         ) from None
 
 
+EPISODE_BYTES = 256  # the per-episode results evaluate keeps (success, return, steps, per-seed rows)
+
+
+def _check_counts(args: argparse.Namespace) -> None:
+    """``--episodes``, ``--seeds``, ``--train-episodes`` are counts ``>= 1``, and their results fit in memory."""
+    for flag in ("episodes", "seeds", "train_episodes"):
+        value = getattr(args, flag)
+        if value < 1:
+            raise ValueError(f"--{flag.replace('_', '-')} must be >= 1, got {value}")
+    need, have = float(args.episodes) * args.seeds * EPISODE_BYTES, available_memory()
+    if have is not None and need > have:
+        raise ValueError(
+            f"--episodes {args.episodes} x --seeds {args.seeds} episodes need at least {need / 2**30:.3g} GB "
+            f"for their results, more than the {have / 2**30:.3g} GB available; use fewer --episodes or --seeds"
+        )
+
+
 def main(args: argparse.Namespace) -> int:
     env = None
     owned = False
     try:
         _check_id(args.env_id)
+        _check_counts(args)
         if args.json:
             output_file(args.json, what="--json file")  # before the run, not after it
         options = _options(getattr(args, "options", None))

@@ -67,3 +67,26 @@ def test_mppi_and_task_reward_refuse_nan_and_inf():
             episode_returns(env, policies.RandomPolicy(env.action_space), [1.7], max_steps=2)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--episodes", "0"], r"--episodes must be >= 1, got 0"),
+        (["--seeds", "-3"], r"--seeds must be >= 1, got -3"),
+        (["--train-episodes", "-5"], r"--train-episodes must be >= 1, got -5"),
+        (["--seeds", "100000000000000000000"], r"episodes need at least .* use fewer --episodes or --seeds"),
+        (["--options", '{"goal": NaN}'], r"--options must hold finite numbers, got NaN"),
+        (["--env-kwargs", '{"max_episode_steps": Infinity}'], r"--env-kwargs must hold finite numbers"),
+    ],
+)
+def test_evaluate_flags_are_checked_before_work(capsys, tmp_path, extra, match):
+    import re
+
+    from hlmdp.cli import main
+
+    assert main(["evaluate", "hlmdp/FourRooms-v0", "--json", str(tmp_path / "r.json"), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert re.search(match, err), err
+    assert not (tmp_path / "r.json").exists()
