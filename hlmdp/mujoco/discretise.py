@@ -16,6 +16,7 @@ import warnings
 from pathlib import Path
 
 from hlmdp import parallel
+from hlmdp.mujoco.budget import check_graph_budget
 from hlmdp.mujoco.cache import (
     build_lock,
     cache_path,
@@ -33,7 +34,7 @@ from hlmdp.mujoco.sampling import DivergenceError, chunks
 from hlmdp.mujoco.scenes import read_model
 from hlmdp.mujoco.scenes import scene as get_scene
 from hlmdp.parallel import Backend
-from hlmdp.utils import mujoco_threads
+from hlmdp.utils import check_regular, mujoco_threads
 
 __all__ = ["build_graph", "discretise"]
 
@@ -86,6 +87,7 @@ def build_graph(
     where = Backend.of(backend)  # validated before the cache lock
     t0 = time.perf_counter()
     model, compiled = compile_spec(xml, source=f"{name} XML")
+    check_graph_budget(settings, model.nq, model.nu, name=name)  # before the grid's arrays exist
     space = CellSpace(model, settings)
     key = canonical_key(compiled, settings)
     if not cache:
@@ -99,7 +101,8 @@ def _cached_graph(
     space: CellSpace, xml: str, *, name: str, key: str, nthread: int | None, where: Backend, t0: float
 ) -> CellGraph:
     """The graph from the disk cache, or sampled and saved there (timings since ``t0`` in its report)."""
-    path = cache_path(name, key)
+    # a link, device, FIFO or folder at the cache path is never read (a FIFO would block) nor replaced
+    path = check_regular(cache_path(name, key), what="graph cache file")
     # One builder per graph on this machine: a concurrent build of the same graph (e.g. seeds of an
     # experiment on a process pool) waits for it and then loads the cached file.
     with build_lock(path):
@@ -124,6 +127,14 @@ def _sample_graph(
     if space.n == 0:
         raise ValueError(f"{name}: every cell of the grid is blocked by walls")
     serial = where.kind == "serial"
+    threads = (
+        (mujoco_threads() if nthread is None else int(nthread))
+        if serial
+        else (where.workers or os.cpu_count())
+    )
+    check_graph_budget(
+        space.settings, space.grid.d, space.model.nu, name=name, threads=threads or 1, n_cells=space.n
+    )
     work = chunks(xml, space.settings, space.n, nthread=nthread if serial else None)
     # In this process the chunks share the build's cell space; workers compile their own, once each.
     fn = functools.partial(sample_and_count, space=space) if serial else sample_and_count
@@ -139,7 +150,7 @@ def _sample_graph(
         steps_per_s=g.report["physics_steps"] / max(sampling_s, 1e-9),
         backend=where.kind,
         workers=where.workers,
-        nthread=(mujoco_threads() if nthread is None else int(nthread)) if serial else 1,
+        nthread=threads if serial else 1,
     )
     return g
 
