@@ -13,7 +13,7 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 $(STAMP): pyproject.toml Makefile  # Makefile: a changed install line (e.g. the extras) reinstalls
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,ray,dask,video]'  # ray, dask: their backends' tests run on local clusters; video: RecordVideo
+	$(PY) -m pip install --quiet -e '.[dev,ray,dask,video,shimmy]'  # ray, dask: their backends' tests run on local clusters; video: RecordVideo; shimmy: the dm_control interop tests (sb3 is not installed: torch pulls CUDA)
 	touch $(STAMP)
 
 # The docs extra (Sphinx, MyST, the theme) on top of the venv, only for `make docs`.

@@ -2,7 +2,9 @@
 
 A *policy* is a :class:`hlmdp.policies.Policy` (``reset(seed=None)``, ``act(obs) -> action``; its
 ``new_episode()`` is called after every ``env.reset``, e.g. to restart the MuJoCo LMDP policy's
-macro-step schedule), or a factory ``policy(env, seed) -> Policy`` called once per seed. For every seed
+macro-step schedule), a stable-baselines3-style model (``predict(obs, deterministic=...)``), a function
+``obs -> action``, or a factory ``policy(env, seed) -> policy`` called once per seed
+(:func:`hlmdp.policies.as_policy` tells them apart by type and signature). For every seed
 the environment and the policy are seeded with that seed (episode ``e`` of seed ``s`` resets the env with
 seed ``s * 100_003 + e``), so the same seeds give the same numbers. Success is ``info["success"]`` when the
 env reports it (hlmdp envs, the dm_control adapter), else ``terminated``.
@@ -32,23 +34,29 @@ import numpy as np
 from hlmdp import policies
 from hlmdp.envs.cell_action_env import CellActionEnv
 from hlmdp.envs.descriptions import MuJoCoTask
+from hlmdp.envs.dm_control_env import DMControlEnv, DMEnvironment, dm_environment
 from hlmdp.envs.registry import DMC_ENV_IDS, MUJOCO_ENV_IDS
 from hlmdp.parallel import Backend, add_backend_arguments
-from hlmdp.policies import BatchPolicy, Policy, as_policy
+from hlmdp.policies import BatchPolicy, Policy, PolicyFactory, PredictModel, as_policy
+from hlmdp.policies.adapters import required_positional
 from hlmdp.utils import output_file, progress, write_json
 
 __all__ = ["add_arguments", "evaluate", "evaluate_vec", "main"]
 
 METRICS = ("success", "return", "steps")
-PolicyFactory = Callable[[gym.Env, int], Policy]
+PolicyFactoryFn = Callable[[gym.Env, int], Policy]
 
 
-def _make_env(env: str | gym.Env, env_kwargs: dict | None) -> tuple[gym.Env, bool]:
+def _make_env(env: str | gym.Env | DMEnvironment, env_kwargs: dict | None) -> tuple[gym.Env, bool]:
     if isinstance(env, str):  # the hlmdp/... ids are registered by importing hlmdp
         return gym.make(env, **(env_kwargs or {})), True
     if isinstance(env, gym.Env):
         return env, False
-    raise TypeError(f"env must be an environment id or a gymnasium.Env, got {type(env).__name__}")
+    if dm_environment(env) is not None:  # a dm_control Environment: stepped through the adapter
+        return DMControlEnv(environment=env, **(env_kwargs or {})), True
+    raise TypeError(
+        f"env must be an environment id, a gymnasium.Env or a dm_control Environment, got {type(env).__name__}"
+    )
 
 
 def _check_run(episodes: int, seeds: int | list[int], max_steps: int | None) -> list[int]:
@@ -83,9 +91,19 @@ def _episode(env: gym.Env, pol: Policy, seed: int, options: dict | None, max_ste
             return bool(info.get("success", terminated)), total, steps
 
 
+def _is_factory(policy: object) -> bool:
+    """Whether ``policy`` is a factory ``(env, seed) -> policy``: a :class:`~hlmdp.policies.PolicyFactory`,
+    or a plain function of exactly two required positional arguments (one is ``obs -> action``)."""
+    if isinstance(policy, PolicyFactory):
+        return True
+    if isinstance(policy, Policy | PredictModel | type) or not callable(policy):
+        return False
+    return required_positional(policy) == 2
+
+
 def evaluate(
-    env: str | gym.Env,
-    policy: Policy | PolicyFactory,
+    env: str | gym.Env | DMEnvironment,
+    policy: Policy | PredictModel | Callable[..., object],
     *,
     episodes: int = 10,
     seeds: int | list[int] = 3,
@@ -96,9 +114,15 @@ def evaluate(
     """Run ``policy`` in ``env`` and summarise success, return and steps with their spread over seeds.
 
     Args:
-        env: a registered id (``"hlmdp/FourRooms-v0"``) or a ``gymnasium.Env``.
-        policy: a :class:`hlmdp.policies.Policy`, or a factory ``policy(env, seed) -> Policy``, called
-            once per seed (e.g. to train a Q-learner with that seed).
+        env: a registered id (``"hlmdp/FourRooms-v0"``), a ``gymnasium.Env``, or a dm_control
+            ``Environment`` (run through :class:`~hlmdp.envs.dm_control_env.DMControlEnv`).
+        policy: what acts, told apart by type and signature (:func:`hlmdp.policies.as_policy`): a
+            :class:`hlmdp.policies.Policy`; a stable-baselines3-style model (``predict(obs,
+            deterministic=...)``, asked for its deterministic action); a function ``obs -> action`` (one
+            required positional argument); or a factory ``(env, seed) -> policy``, called once per seed
+            (e.g. to train a Q-learner or a stable-baselines3 model with that seed): a
+            :class:`~hlmdp.policies.PolicyFactory`, or a function of exactly two required positional
+            arguments. Actions of models and functions are converted to the env's action space.
         episodes: episodes per seed.
         seeds: number of seeds (``0..n-1``) or an explicit list.
         options: passed to every ``env.reset`` (the task, e.g. goal cells).
@@ -108,11 +132,14 @@ def evaluate(
     Returns:
         ``{"success": {...}, "return": {...}, "steps": {...}, "episodes", "seeds"}`` where each metric holds
         ``mean`` (over all episodes), ``sd_over_seeds``, ``per_seed`` and ``per_episode`` (seeds x episodes).
+
+    Raises:
+        TypeError: ``policy`` is none of these (the message names the wrappers to use).
     """
     seed_list = _check_run(episodes, seeds, max_steps)
-    factory = not isinstance(policy, Policy)
-    if factory and not callable(policy):
-        as_policy(policy)  # the TypeError naming what a policy is
+    factory = _is_factory(policy)
+    if not factory:
+        as_policy(policy)  # the TypeError naming what a policy is, before any env is made
     env, owned = _make_env(env, env_kwargs)
     table = {m: np.zeros((len(seed_list), episodes)) for m in METRICS}
     bar = progress(total=len(seed_list) * episodes, desc="evaluate")
@@ -120,9 +147,9 @@ def evaluate(
         for i, seed in enumerate(seed_list):
             if factory:
                 env.reset(seed=seed, options=options)  # the factory sees the task it will be scored on
-                pol = as_policy(policy(env, seed), "the policy factory's result")
+                pol = as_policy(policy(env, seed), "the policy factory's result", env.action_space)
             else:
-                pol = policy
+                pol = as_policy(policy, action_space=env.action_space)
             pol.reset(seed=seed)
             env.action_space.seed(seed)
             for e in range(episodes):
@@ -133,6 +160,11 @@ def evaluate(
         bar.close()
         if owned:
             env.close()
+    return _summary(table, seed_list, episodes)
+
+
+def _summary(table: dict[str, np.ndarray], seed_list: list[int], episodes: int) -> dict:
+    """:func:`evaluate`'s result from the seeds x episodes table of each metric."""
     out: dict = {"episodes": episodes, "seeds": seed_list}
     for m, v in table.items():
         per_seed = v.mean(axis=1)
@@ -255,7 +287,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_backend_arguments(p, what="a MuJoCo LMDP policy's graph sampling")
 
 
-def _policy_factory(name: str, train_episodes: int, sampling: Backend | None = None) -> PolicyFactory:
+def _policy_factory(name: str, train_episodes: int, sampling: Backend | None = None) -> PolicyFactoryFn:
     """The policy of ``--policy name`` per seed; ``sampling``: where a MuJoCo LMDP policy's graph is sampled
     (:class:`hlmdp.parallel.Backend`)."""
     if name == "random":

@@ -17,6 +17,13 @@ Observation layouts:
   ``[qpos(n), qvel(n)]`` for point_mass, ``[qpos(n), qvel(n), target_xy(2)]`` for reacher
   (``target_xy`` the target centre in world metres, read from ``geom_xpos``).
 
+An environment the caller already holds is taken as it is: ``DMControlEnv(environment=suite.load(...))``
+(or a shimmy ``DmControlCompatibilityV0`` around one) steps that ``Environment``, reads the domain from its
+task, re-seeds the task's own random stream on ``reset(seed=...)`` (as ``suite.load(...,
+task_kwargs={"random": seed})`` would seed it) and leaves the physics to its owner on :meth:`close`.
+:func:`hlmdp_observation` builds the ``"hlmdp"`` layout from any such environment, for a raw dm_control
+loop (``policy.act(hlmdp_observation(env))``); :func:`dm_environment` finds the ``Environment`` in an object.
+
 Rendering goes through ``mujoco.Renderer`` on the task's model (dm_control's own OSMesa contexts print
 exceptions at interpreter exit), and :meth:`close` frees the renderer and the physics.
 
@@ -34,7 +41,8 @@ rendering after :meth:`close` (``reset`` reopens a closed env).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import sys
+from typing import TYPE_CHECKING, Protocol
 
 import gymnasium as gym
 import mujoco
@@ -48,10 +56,77 @@ from hlmdp.mujoco.scenes import DiscRegion
 if TYPE_CHECKING:  # dm_control (and dm_env) load only when a dm_control env is made
     import dm_env
 
-__all__ = ["DMControlEnv"]
+__all__ = ["DMControlEnv", "DMEnvironment", "dm_environment", "hlmdp_observation"]
 
 _LAYOUTS = ("flat", "hlmdp")
 _DESCRIBED = {"reacher": "dmc_reacher", "point_mass": "dmc_point_mass"}  # domain -> scene of its graph
+
+
+class DMEnvironment(Protocol):
+    """dm_control's ``rl.control.Environment`` (what ``dm_control.suite.load`` returns), as used here."""
+
+    @property
+    def physics(self) -> object: ...
+
+    @property
+    def task(self) -> object: ...
+
+    def reset(self) -> dm_env.TimeStep: ...
+
+    def step(self, action: np.ndarray) -> dm_env.TimeStep: ...
+
+    def action_spec(self) -> object: ...
+
+    def observation_spec(self) -> dict: ...
+
+    def control_timestep(self) -> float: ...
+
+
+def dm_environment(obj: object) -> DMEnvironment | None:
+    """The dm_control ``Environment`` that ``obj`` is or wraps (a shimmy ``DmControlCompatibilityV0``, also
+    under gymnasium wrappers), else None."""
+    control = sys.modules.get("dm_control.rl.control")  # not imported: obj cannot be one of its envs
+    if control is None:
+        return None
+    if isinstance(obj, control.Environment):
+        return obj
+    shimmy = sys.modules.get("shimmy.dm_control_compatibility")
+    base = getattr(obj, "unwrapped", None)
+    if shimmy is not None and isinstance(base, shimmy.DmControlCompatibilityV0):
+        inner = getattr(base, "_env", None)  # where shimmy keeps the environment it wraps
+        return inner if isinstance(inner, control.Environment) else None
+    return None
+
+
+def _domain(environment: DMEnvironment) -> str:
+    """The suite domain of a loaded environment: the module of its task (``dm_control.suite.reacher``)."""
+    return type(environment.task).__module__.rsplit(".", 1)[-1]
+
+
+def hlmdp_observation(environment: DMEnvironment, domain: str | None = None) -> np.ndarray:
+    """The ``"hlmdp"`` observation of a dm_control environment's current state, float64.
+
+    ``[qpos(n), qvel(n)]`` for point_mass; ``[qpos(n), qvel(n), target_xy(2)]`` for reacher, ``target_xy``
+    the target centre in world metres (``geom_xpos`` of the ``target`` geom): the layout of hlmdp's own
+    MuJoCo envs, on which :class:`hlmdp.policies.MuJoCoLMDPPolicy` acts.
+
+    Args:
+        environment: a ``dm_control.suite.load`` environment (or a shimmy wrapper of one).
+        domain: the suite domain; default read from the environment's task.
+    """
+    env = dm_environment(environment)
+    if env is None:
+        raise TypeError(f"environment must be a dm_control Environment, got {type(environment).__name__}")
+    domain = _domain(env) if domain is None else domain
+    if domain not in _DESCRIBED:
+        raise ValueError(
+            f"the 'hlmdp' observation layout is defined for reacher and point_mass, not {domain}"
+        )
+    physics = env.physics
+    parts = [np.array(physics.data.qpos, dtype=np.float64), np.array(physics.data.qvel, dtype=np.float64)]
+    if domain == "reacher":
+        parts.append(np.array(physics.named.data.geom_xpos["target", :2], dtype=np.float64))
+    return np.concatenate(parts)
 
 
 class DMControlEnv(gym.Env):
@@ -64,6 +139,7 @@ class DMControlEnv(gym.Env):
         domain: str = "reacher",
         task: str = "easy",
         *,
+        environment: DMEnvironment | None = None,
         obs_layout: str = "hlmdp",
         success_reward: float = 1.0 - 1e-6,
         terminate_on_success: bool = True,
@@ -73,7 +149,15 @@ class DMControlEnv(gym.Env):
     ) -> None:
         from dm_control import suite  # heavy (loads every suite domain): only when a dm_control env is made
 
-        if (domain, task) not in suite.ALL_TASKS:
+        given = None if environment is None else dm_environment(environment)
+        if environment is not None and given is None:
+            raise TypeError(
+                "environment must be a dm_control Environment (dm_control.suite.load) or a shimmy "
+                f"DmControlCompatibilityV0, got {type(environment).__name__}"
+            )
+        if given is not None:  # its own domain; the task name is unknown (a label only)
+            domain, task = _domain(given), "loaded"
+        elif (domain, task) not in suite.ALL_TASKS:
             raise ValueError(f"unknown dm_control task {domain}-{task}; e.g. reacher-easy, point_mass-easy")
         if obs_layout not in _LAYOUTS:
             raise ValueError(f"obs_layout must be one of {_LAYOUTS}, got {obs_layout!r}")
@@ -87,15 +171,17 @@ class DMControlEnv(gym.Env):
             raise TypeError(f"terminate_on_success must be a bool, got {terminate_on_success!r}")
         self.terminate_on_success = bool(terminate_on_success)
         self.render_mode, self.width, self.height = render_mode, width, height
-        self._suite = suite
-        self._env = suite.load(domain, task, task_kwargs={"random": 0})
+        self._suite, self._given = suite, given
+        self._env = given if given is not None else suite.load(domain, task, task_kwargs={"random": 0})
         self._renderer = None
         spec = self._env.action_spec()
         self.action_space = spaces.Box(
             spec.minimum.astype(np.float32), spec.maximum.astype(np.float32), dtype=np.float32
         )
-        ts = self._env.reset()
-        n = self._obs(ts).shape[0]
+        if given is None:
+            n = self._obs(self._env.reset()).shape[0]
+        else:  # from the specs: the caller's environment is not reset before its first episode
+            n = self._obs_size(given)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}
         self._started = self._ended = self._closed = False
@@ -162,14 +248,16 @@ class DMControlEnv(gym.Env):
                 f"dm_control tasks take no options: the suite draws the target (got {sorted(options)})"
             )
 
+    def _obs_size(self, environment: DMEnvironment) -> int:
+        if self.obs_layout == "flat":
+            return sum(int(np.prod(v.shape, dtype=np.int64)) for v in environment.observation_spec().values())
+        m = self.model
+        return m.nq + m.nv + (2 if self.domain == "reacher" else 0)
+
     def _obs(self, ts: dm_env.TimeStep) -> np.ndarray:
         if self.obs_layout == "flat":
             return np.concatenate([np.ravel(v) for v in ts.observation.values()]).astype(np.float64)
-        d = self.physics.data
-        parts = [np.array(d.qpos, dtype=np.float64), np.array(d.qvel, dtype=np.float64)]
-        if self.domain == "reacher":
-            parts.append(np.array(self.physics.named.data.geom_xpos["target", :2], dtype=np.float64))
-        return np.concatenate(parts)
+        return hlmdp_observation(self._env, self.domain)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if options:
@@ -178,7 +266,11 @@ class DMControlEnv(gym.Env):
                 f"goal), got {sorted(options)}"
             )
         super().reset(seed=seed)
-        if seed is not None or self._env is None:
+        if self._given is not None:
+            self._env = self._given
+            if seed is not None:  # in place: the stream suite.load(..., task_kwargs={"random": seed}) starts
+                self._env.task.random.seed(int(seed))
+        elif seed is not None or self._env is None:
             # a fresh task RNG: dm_control draws the initial state and the target from it
             self.close()
             random = None if seed is None else int(seed)
@@ -227,6 +319,7 @@ class DMControlEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         if getattr(self, "_env", None) is not None:
-            self._env.physics.free()
+            if self._given is None:  # an environment the caller gave stays theirs
+                self._env.physics.free()
             self._env = None
         self._closed = True

@@ -11,6 +11,10 @@ Every policy is a :class:`Policy` (:mod:`hlmdp.policies.base`):
   reacher and point_mass), an executor of the cell graph acting from the observation
   (:mod:`hlmdp.policies.mujoco`).
 
+What users already hold becomes a policy through :func:`as_policy` (:mod:`hlmdp.policies.adapters`): a
+stable-baselines3-style model (:class:`PredictPolicy`), a function ``obs -> action``
+(:class:`FunctionPolicy`); :class:`PolicyFactory` marks a function ``(env, seed) -> policy``.
+
 :func:`lmdp_policy` builds the LMDP controller of any registered env from the env's task description.
 """
 
@@ -20,28 +24,42 @@ import gymnasium as gym
 import numpy as np
 
 from hlmdp.envs.descriptions import GridTask, MuJoCoTask
-from hlmdp.policies.base import Action, BatchPolicy, Observation, Policy, RandomPolicy, as_policy
-from hlmdp.policies.mujoco import MuJoCoLMDPPolicy
+from hlmdp.envs.dm_control_env import DMEnvironment
+from hlmdp.policies.adapters import (
+    FunctionPolicy,
+    PolicyFactory,
+    PredictModel,
+    PredictPolicy,
+    as_policy,
+    to_action,
+)
+from hlmdp.policies.base import Action, BatchPolicy, Observation, Policy, RandomPolicy
+from hlmdp.policies.mujoco import MuJoCoLMDPPolicy, task_env
 from hlmdp.policies.tabular import LMDPPolicy, QLearningPolicy
 
 __all__ = [
     "Action",
     "BatchPolicy",
+    "FunctionPolicy",
     "LMDPPolicy",
     "MuJoCoLMDPPolicy",
     "Observation",
     "Policy",
+    "PolicyFactory",
+    "PredictModel",
+    "PredictPolicy",
     "QLearningPolicy",
     "RandomPolicy",
     "as_policy",
     "lmdp_policy",
+    "to_action",
 ]
 
 _GRID_SETTINGS = frozenset({"model", "temperature"})
 
 
 def lmdp_policy(
-    env: str | gym.Env,
+    env: str | gym.Env | DMEnvironment,
     *,
     options: dict | None = None,
     seed: int | np.random.Generator | None = None,
@@ -55,13 +73,13 @@ def lmdp_policy(
     (:meth:`MuJoCoLMDPPolicy.for_env`; settings ``executor``, ``radius``, ``graph_overrides``, ``local``).
 
     Args:
-        env: an id such as ``"hlmdp/FourRooms-v0"`` or ``"hlmdp/DMC-reacher-easy-v0"``, or an env.
+        env: an id such as ``"hlmdp/FourRooms-v0"`` or ``"hlmdp/DMC-reacher-easy-v0"``, an env, or a
+            dm_control environment (``dm_control.suite.load(...)``, or a shimmy wrapper of one).
         options: the task, as for ``env.reset(options=...)``.
         seed: the policy's own random stream.
         **settings: the settings of the chosen policy's ``for_env``.
     """
-    owned = isinstance(env, str)
-    e = gym.make(env) if owned else env
+    e, owned = task_env(env)
     try:
         try:
             describe_task = e.unwrapped.task_description

@@ -4,7 +4,8 @@
 :meth:`Policy.act` chooses the action for one observation, :meth:`Policy.new_episode` (called after every
 ``env.reset``) and :meth:`Policy.close` default to doing nothing. :class:`BatchPolicy` adds
 :meth:`BatchPolicy.act_batch`, one action per row of a batch of observations (for vector envs).
-:func:`as_policy` is where anything else that can act is turned into a :class:`Policy`.
+:func:`hlmdp.policies.adapters.as_policy` is where anything else that can act (a stable-baselines3 model, a
+function ``obs -> action``) is turned into a :class:`Policy`.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from abc import ABC, abstractmethod
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["Action", "BatchPolicy", "Observation", "Policy", "RandomPolicy", "as_policy"]
+__all__ = ["Action", "BatchPolicy", "Observation", "Policy", "RandomPolicy"]
 
 Observation = np.ndarray | int  # a Box observation, or a Discrete state index
 Action = np.ndarray | int
@@ -61,12 +62,3 @@ class RandomPolicy(BatchPolicy):
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         return np.array([self.action_space.sample() for _ in range(len(obs))])
-
-
-def as_policy(policy: Policy, what: str = "policy") -> Policy:
-    """``policy`` as a :class:`Policy`; ``TypeError`` naming ``what`` otherwise."""
-    if isinstance(policy, Policy):
-        return policy
-    raise TypeError(
-        f"{what} must be a hlmdp.policies.Policy (reset(seed), act(obs)), got {type(policy).__name__}"
-    )

@@ -9,12 +9,14 @@ the executors of :mod:`hlmdp.mujoco.executors`, near the target hands over to th
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from hlmdp.desirability import Desirability
 from hlmdp.envs.descriptions import MuJoCoTask
+from hlmdp.envs.dm_control_env import DMControlEnv, DMEnvironment, dm_environment
 from hlmdp.mujoco.control import PD_GAINS, JacobianPD
 from hlmdp.mujoco.discretise import discretise
 from hlmdp.mujoco.executors import PLANNING_EXECUTORS, ExecutorOptions, choose_controls, get_executor
@@ -24,7 +26,7 @@ from hlmdp.mujoco.simulator import Simulator
 from hlmdp.policies.base import Observation, Policy
 from hlmdp.utils import as_generator
 
-__all__ = ["MuJoCoLMDPPolicy", "describe"]
+__all__ = ["MuJoCoLMDPPolicy", "describe", "task_env"]
 
 
 class MuJoCoLMDPPolicy(Policy):
@@ -153,13 +155,16 @@ class MuJoCoLMDPPolicy(Policy):
         Built from the env's task description (:func:`describe`); see :meth:`for_task` for the settings.
 
         Args:
-            env: an id (``"hlmdp/PointMassFourRoomsMacro-v0"``, ``"hlmdp/DMC-reacher-easy-v0"``) or env.
+            env: an id (``"hlmdp/PointMassFourRoomsMacro-v0"``, ``"hlmdp/DMC-reacher-easy-v0"``), an env, or
+                a dm_control environment (``dm_control.suite.load("reacher", "easy")``, or a shimmy
+                ``DmControlCompatibilityV0`` of one; reacher and point_mass): the policy then acts on
+                :func:`~hlmdp.envs.dm_control_env.hlmdp_observation` of it, not on dm_control's own
+                observation dict.
             options: the task, as for ``env.reset(options=...)``; it is set on ``env`` (the task only: the
                 env is not reset). Not allowed for dm_control (its task is its own).
             seed, executor, radius, graph_overrides, local: as for :meth:`for_task`.
         """
-        owned = isinstance(env, str)
-        e = gym.make(env) if owned else env
+        e, owned = task_env(env)
         try:
             task = describe(e, options)
             return cls.for_task(
@@ -279,6 +284,12 @@ class MuJoCoLMDPPolicy(Policy):
 
     def control(self, obs: Observation) -> np.ndarray:
         """The control for this env step, ``(nu,)`` float64 as planned, from the observation alone."""
+        if isinstance(obs, Mapping):  # dm_control's (or shimmy's) observation dict
+            raise ValueError(
+                f"the policy acts on hlmdp's observation layout (a ({self.n_obs},) array: qpos, qvel"
+                f"{', target x, y' if self.reacher else ''}), not on a dict of observations; build it from a "
+                "dm_control environment with hlmdp.envs.dm_control_env.hlmdp_observation(env)"
+            )
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape != (self.n_obs,):
             raise ValueError(f"observation must have shape ({self.n_obs},), got {obs.shape}")
@@ -327,6 +338,17 @@ class MuJoCoLMDPPolicy(Policy):
         state = sim.states_at(obs[None, :nq], obs[None, nq : 2 * nq])
         ctrl, _ = choose_controls(self.graph, task, state, self.options, rng=self.rng, sim=sim)
         return ctrl[0]
+
+
+def task_env(env: str | gym.Env | DMEnvironment) -> tuple[gym.Env, bool]:
+    """The env whose task description builds a policy, and whether it was made here (to close): an id is
+    made, a dm_control environment (or a shimmy wrapper of one) is viewed through
+    :class:`~hlmdp.envs.dm_control_env.DMControlEnv` (the caller keeps its physics), an env is itself."""
+    if isinstance(env, str):
+        return gym.make(env), True
+    if dm_environment(env) is not None:
+        return DMControlEnv(environment=env), True
+    return env, False
 
 
 def describe(env: gym.Env, options: dict | None = None) -> MuJoCoTask:

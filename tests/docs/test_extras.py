@@ -41,3 +41,11 @@ def test_video_extra_records_an_hlmdp_env(tmp_path):
     env.close()
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_shimmy_extra_wraps_dm_control():
+    """The shimmy extra brings DmControlCompatibilityV0, which the dm_control adapters accept."""
+    assert any(req.startswith("shimmy") for req in EXTRAS["shimmy"])
+    assert any(req.startswith("stable-baselines3") for req in EXTRAS["sb3"])
+    shimmy = pytest.importorskip("shimmy", reason="the shimmy extra is not installed here")
+    assert hasattr(shimmy, "DmControlCompatibilityV0")
