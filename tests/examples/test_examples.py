@@ -16,6 +16,8 @@ TESTED = {
     "hierarchy_online",
     "mujoco_scene_video",
     "parallel_sweep",
+    "dm_control_raw_loop",
+    "sb3_vs_lmdp",
 }
 
 
@@ -103,3 +105,40 @@ def test_parallel_sweep_resumes_and_matches_serial(tmp_path):
     cell = json.loads((out / "k4_seed1.json").read_text())
     run_cell = runpy.run_path(str(EXAMPLES / "parallel_sweep.py"), run_name="example_sweep")["run_cell"]
     assert run_cell(cell["config"]) == cell["result"]  # serial here, bit for bit the pool's number
+
+
+def test_dm_control_raw_loop():
+    out = run_example("dm_control_raw_loop")
+    assert out["steps"] == 300 and len(out["returns"]) == len(out["random"]) == 1
+    assert (
+        out["returns"][0] > 100 and out["random"][0] < 20
+    )  # reaches and holds the target (measured 268 vs 0)
+
+
+class PredictStandIn:
+    """What evaluate() needs of a stable-baselines3 model: predict(obs, deterministic=...) -> (action,
+    state); here the LMDP policy behind it, so the model path is exercised where sb3 is absent."""
+
+    def __init__(self, env_id: str) -> None:
+        from hlmdp.policies import lmdp_policy
+
+        self.policy, self.deterministic = lmdp_policy(env_id, seed=0), []
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        self.deterministic.append(deterministic)
+        return np.asarray(self.policy.act(observation), dtype=np.float64), state  # float64: converted
+
+
+def test_sb3_vs_lmdp(capsys):
+    import importlib.util
+
+    out = run_example("sb3_vs_lmdp")
+    assert out["lmdp"]["success"]["mean"] == 1.0
+    if importlib.util.find_spec("stable_baselines3") is None:
+        assert "stable-baselines3 is not installed" in capsys.readouterr().out and "sb3" not in out
+    else:
+        assert out["timesteps"] == 512 and 0.0 <= out["sb3"]["success"]["mean"] <= 1.0
+    ns = runpy.run_path(str(EXAMPLES / "sb3_vs_lmdp.py"), run_name="example_sb3")
+    model = PredictStandIn(ns["ENV_ID"])
+    rows = ns["compare"](ns["ENV_ID"], model, episodes=2, seeds=2)
+    assert rows["sb3"]["success"]["mean"] == 1.0 and all(model.deterministic)
