@@ -125,12 +125,19 @@ def on_grid(coords, values, shape=None) -> np.ndarray:
     return img
 
 
-def show(ax, coords, values, title="", cmap="viridis", marks=None):
-    """Draw ``values`` on the grid in ``ax``; ``marks`` are interior indices outlined in red."""
-    ax.imshow(on_grid(coords, values), cmap=cmap, interpolation="nearest")
+def show(ax, coords, values, title="", cmap="viridis", marks=None, vmin=None, vmax=None):
+    """Draw ``values`` on the grid in ``ax`` (colour range ``vmin``..``vmax``, default the data's); ``marks``
+    are interior indices outlined in red. Returns the image, for a colour bar."""
+    im = ax.imshow(on_grid(coords, values), cmap=cmap, interpolation="nearest", vmin=vmin, vmax=vmax)
     if marks is not None:
         rc = np.asarray(coords)[np.asarray(marks, dtype=int)]
         ax.scatter(rc[:, 1], rc[:, 0], s=40, facecolors="none", edgecolors="red", linewidths=1.5)
     ax.set_title(title, fontsize=8)
     ax.set_xticks([])
     ax.set_yticks([])
+    return im
+
+
+def unit_colorbar(fig, im, axes, label: str = "weight (each panel scaled to max 1)"):
+    """One colour bar for panels all drawn on the same 0..1 scale (subtasks ``D[:, j] / max``)."""
+    return fig.colorbar(im, ax=np.asarray(axes).ravel().tolist(), shrink=0.8, label=label)

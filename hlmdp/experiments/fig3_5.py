@@ -28,7 +28,7 @@ import numpy as np
 from hlmdp import subtasks as st
 from hlmdp.domains import four_rooms, four_rooms_layout, grid_passive
 from hlmdp.experiment import Config, Count, Experiment, NonEmpty, Positive
-from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show, unit_colorbar
 from hlmdp.lmdp import with_shadow_boundaries
 from hlmdp.tasks import TaskBasis
 
@@ -89,15 +89,17 @@ def plot(record: dict):
     names = list(r["settings"])
     ks = list(r["settings"][names[0]])
     ncol = sum(int(k) for k in ks)
-    fig, axes = plt.subplots(len(names), ncol, figsize=(1.8 * ncol, 2.0 * len(names)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(names), ncol, figsize=(1.8 * ncol + 1.0, 2.0 * len(names)), squeeze=False, layout="constrained"
+    )
     for i, name in enumerate(names):
         c = 0
         for k in ks:
             D = np.asarray(r["settings"][name][k]["D"])
             for j in range(D.shape[1]):
-                show(axes[i, c], lm.coords, D[:, j], f"{name} k={k} #{j + 1}")
+                im = show(axes[i, c], lm.coords, D[:, j], f"{name} k={k} #{j + 1}", vmin=0.0, vmax=1.0)
                 c += 1
-    fig.tight_layout()
+    unit_colorbar(fig, im, axes, "subtask weight D[:, j] / max")  # every column of D is scaled to max 1
     return fig
 
 

@@ -130,6 +130,8 @@ def plot(record: dict):
     axes[1].semilogx(xs, [r["mean_steps"][k] for k in r["ks"]], "o-", label="NMF library")
     axes[1].axhline(r["mean_steps"]["0"], color="grey", ls=":", label="reset")
     axes[1].axhline(r["mean_steps"]["full"], color="k", ls=":", label="full basis")
+    axes[1].set_xticks(xs, labels=[str(k) for k in xs])  # k as integers, not 2x10^0 on the log axis
+    axes[1].minorticks_off()
     axes[1].set_xlabel("library size k")
     axes[1].set_ylabel("mean steps per episode")
     axes[1].legend(fontsize=7)

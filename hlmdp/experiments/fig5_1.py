@@ -27,7 +27,7 @@ import numpy as np
 
 from hlmdp.domains import hairpin, nested_rooms, taxi
 from hlmdp.experiment import Config, Count, Experiment, NonEmpty
-from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show, unit_colorbar
 from hlmdp.tasks import TaskBasis, implied_boundary_reward
 
 
@@ -112,7 +112,9 @@ def plot(record: dict):
     for k, v in r["taxi"].items():
         rows.append((f"taxi k={k} (segments R,G,Y,B,taxi top to bottom)", lm.coords, np.asarray(v["D"])))
     ncol = max(D.shape[1] for _, _, D in rows)
-    fig, axes = plt.subplots(len(rows), ncol, figsize=(1.1 * ncol, 1.4 * len(rows)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(rows), ncol, figsize=(1.1 * ncol + 1.0, 1.4 * len(rows)), squeeze=False, layout="constrained"
+    )
     for i, (title, coords, D) in enumerate(rows):
         for j in range(ncol):
             ax = axes[i, j]
@@ -120,11 +122,11 @@ def plot(record: dict):
                 lab = ""
                 if title.startswith("taxi"):
                     lab = r["taxi"][title.split("=")[1].split()[0]]["labels_D"][j]
-                show(ax, coords, D[:, j], lab)
+                im = show(ax, coords, D[:, j], lab, vmin=0.0, vmax=1.0)
             else:
                 ax.axis("off")
         axes[i, 0].set_ylabel(title, fontsize=6)
-    fig.tight_layout()
+    unit_colorbar(fig, im, axes, "subtask weight D[:, j] / max")  # every column of D is scaled to max 1
     return fig
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from hlmdp import subtasks as st
 from hlmdp.domains import four_rooms
 from hlmdp.experiment import Config, Count, Experiment
-from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show
+from hlmdp.experiments.common import fit_nmf, nmf_bytes, pyplot, show, unit_colorbar
 from hlmdp.tasks import TaskBasis
 
 
@@ -77,10 +77,11 @@ def plot(record: dict):
     lm = four_rooms()
     D = np.asarray(r["D"])
     k = D.shape[1]
-    fig, axes = plt.subplots(1, k + 2, figsize=(2.2 * (k + 2), 2.6))
+    fig, axes = plt.subplots(1, k + 2, figsize=(2.4 * (k + 2), 2.8), layout="constrained")
     for j in range(k):
-        show(axes[j], lm.coords, D[:, j], f"subtask {j + 1}")
-    show(
+        im = show(axes[j], lm.coords, D[:, j], f"subtask {j + 1}", vmin=0.0, vmax=1.0)
+    unit_colorbar(fig, im, axes[:k], "D[:, j] / max")
+    bet = show(
         axes[k],
         lm.coords,
         r["betweenness"],
@@ -88,7 +89,8 @@ def plot(record: dict):
         cmap="magma",
         marks=r["top_betweenness"],
     )
-    show(
+    fig.colorbar(bet, ax=axes[k], shrink=0.8, label="betweenness")
+    ins = show(
         axes[k + 1],
         lm.coords,
         r["instability"],
@@ -96,8 +98,8 @@ def plot(record: dict):
         cmap="magma",
         marks=r["top_instability"],
     )
+    fig.colorbar(ins, ax=axes[k + 1], shrink=0.8, label="instability g")
     fig.suptitle("NMF subtasks vs betweenness vs instability (four rooms)", fontsize=9)
-    fig.tight_layout()
     return fig
 
 

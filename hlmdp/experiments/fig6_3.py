@@ -17,7 +17,7 @@ import numpy as np
 
 from hlmdp.domains.city import city
 from hlmdp.experiment import Config, Count, Experiment, Index, NonEmpty
-from hlmdp.experiments.common import nmf_bytes, pyplot
+from hlmdp.experiments.common import nmf_bytes, pyplot, unit_colorbar
 from hlmdp.hierarchy import Hierarchy
 from hlmdp.utils import progress
 
@@ -79,7 +79,10 @@ def plot(record):
         len(v[0]) if len(v) else 0 for kind in ("deep", "shallow") for v in res["projections"][kind].values()
     )
     ncol = min(ncol, record["config"]["draw"])
-    fig, axes = plt.subplots(len(rows), ncol, figsize=(2.2 * ncol, 1.4 * len(rows)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(rows), ncol, figsize=(2.2 * ncol + 1.0, 1.4 * len(rows)), squeeze=False, layout="constrained"
+    )
+    im = None
     for i, (kind, k) in enumerate(rows):
         V = np.asarray(res["projections"][kind][k])
         for j in range(ncol):
@@ -87,12 +90,13 @@ def plot(record):
             ax.set_xticks([])
             ax.set_yticks([])
             if j < len(V):
-                ax.imshow(np.asarray(V[j]).reshape(H, W), cmap="viridis")
+                im = ax.imshow(np.asarray(V[j]).reshape(H, W), cmap="viridis", vmin=0.0, vmax=1.0)
             if j == 0:
                 lev = MATCH.get(int(k), "room")
                 ax.set_ylabel(f"{kind} {k}\n{lev} {res['purity_matched'][kind][k]:.2f}", fontsize=7)
+    if im is not None:  # every projection is scaled to max 1 (Hierarchy.project)
+        unit_colorbar(fig, im, axes, "projected subtask / max")
     fig.suptitle("City: subtasks projected onto base states (deep vs shallow)", fontsize=9)
-    fig.tight_layout()
     return fig
 
 
