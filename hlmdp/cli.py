@@ -17,8 +17,10 @@ import contextlib
 import functools
 import importlib
 import json
+import shutil
 import signal
 import sys
+import textwrap
 from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import NoReturn
@@ -75,9 +77,7 @@ def _experiment(args: argparse.Namespace) -> int:
         print(f"hlmdp experiment: {err}", file=sys.stderr)
         return 2
     if args.list or not args.ids:
-        width = max(len(k) for k in found) if found else 0
-        for k, e in found.items():
-            print(f"{k:<{width}}  {e.thesis:<12}  {e.title}")
+        print(_listing(found))
         return 0
     ids = list(found) if args.ids == ["all"] else args.ids
     unknown = [i for i in ids if i not in found]
@@ -124,6 +124,37 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _listing(found: dict[str, Experiment]) -> str:
+    """``experiment --list``: each id with its title, then the thesis part it reproduces, both wrapped to the
+    terminal so no column runs past the edge."""
+    width = min(max((len(k) for k in found), default=0), 28)
+    cols = max(shutil.get_terminal_size((100, 24)).columns, width + 40)
+    lines = []
+    for k, e in found.items():
+        pad = " " * (width + 2)
+        title = textwrap.wrap(e.title, cols - len(pad)) or [""]
+        lines.append(f"{k:<{width}}  {title[0]}" if len(k) <= width else f"{k}\n{pad}{title[0]}")
+        lines += [pad + t for t in title[1:]]
+        lines += textwrap.wrap(f"thesis: {e.thesis}", cols, initial_indent=pad, subsequent_indent=pad + "  ")
+    return "\n".join(lines)
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Help with every flag's default (``(default: X)``) unless its text already names it or it has none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "default" in text
+            or default in (None, False, argparse.SUPPRESS)
+            or action.option_strings == []
+            or isinstance(action, argparse._HelpAction | argparse._VersionAction)
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 def _interrupted(exp: Experiment) -> str:
     if exp.run_seed is not None:  # finished seeds are kept in <out>/.cells and skipped on the next run
         return "interrupted; rerun the same command to resume"
@@ -138,14 +169,18 @@ def _status(err: KeyboardInterrupt | None = None) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
-        prog="hlmdp", description="Hierarchical multitask LMDPs: experiments, MuJoCo demos, evaluation."
+        prog="hlmdp",
+        description="Hierarchical multitask LMDPs: experiments, MuJoCo demos, evaluation.",
+        formatter_class=_Formatter,
     )
     p.add_argument("--version", action="version", version=f"hlmdp {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    e = sub.add_parser("experiment", help="run thesis experiments (JSON + PNG per id)")
-    e.add_argument("ids", nargs="*", help="experiment ids, or 'all'")
-    e.add_argument("--list", action="store_true", help="list the experiments")
-    e.add_argument("--quick", action="store_true", help="tiny budget smoke run")
+    e = sub.add_parser(
+        "experiment", help="run thesis experiments (JSON + PNG per id)", formatter_class=_Formatter
+    )
+    e.add_argument("ids", nargs="*", help="experiment ids, or 'all' (none: list them)")
+    e.add_argument("--list", action="store_true", help="list the experiments (id, title, thesis part)")
+    e.add_argument("--quick", action="store_true", help="tiny budget smoke run (each experiment's own)")
     e.add_argument("--seeds", type=int, default=None, help="number of seeds (default: the experiment's)")
     e.add_argument("--out", default="results/experiments", help="output folder")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (JSON value)")
@@ -156,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_backend_arguments(e, what="each seed")
     e.set_defaults(func=_experiment)
     for name, (modname, help_) in _PLUGINS.items():
-        sp = sub.add_parser(name, help=help_)
+        sp = sub.add_parser(name, help=help_, formatter_class=_Formatter)
         try:
             mod = importlib.import_module(modname)
         except ImportError as err:

@@ -265,13 +265,26 @@ def format_table(name: str, result: dict) -> str:
     return "\n".join(lines)
 
 
+def _id_listing() -> str:
+    """The registered hlmdp ids, for ``evaluate --help``."""
+    ids = sorted(i for i in gym.registry if i.startswith("hlmdp/"))
+    return "registered ids:\n" + "\n".join(f"  {i}" for i in ids)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("env_id", help="a registered environment id, e.g. hlmdp/FourRooms-v0")
-    p.add_argument("--policy", default="lmdp", choices=("lmdp", "qlearning", "random"))
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--seeds", type=int, default=3)
+    p.epilog = _id_listing()
+    p.add_argument("env_id", help="a registered environment id, e.g. hlmdp/FourRooms-v0 (listed below)")
+    p.add_argument(
+        "--policy",
+        default="lmdp",
+        choices=("lmdp", "qlearning", "random"),
+        help="lmdp: the LMDP controller built from the env's task (no training); qlearning: tabular "
+        "Q-learning trained per seed (MuJoCo ids: on the scene's cells); random: uniform actions",
+    )
+    p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per seed")
+    p.add_argument("--seeds", type=int, default=3, help="number of seeds, 0 .. N-1")
     p.add_argument("--train-episodes", type=int, default=1000, help="Q-learning training episodes per seed")
-    p.add_argument("--json", default=None, help="write the result as JSON here")
+    p.add_argument("--json", default=None, help="write the result as JSON here (default: printed only)")
     p.add_argument(
         "--options",
         default=None,
@@ -283,7 +296,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="keyword arguments of gymnasium.make as JSON, e.g. '{\"terminate_on_success\": false}' "
         "(dm_control's full-episode benchmark protocol)",
     )
-    p.add_argument("--quiet", action="store_true", default=None)
+    p.add_argument("--quiet", action="store_true", default=None, help="no progress bars")
     add_backend_arguments(p, what="a MuJoCo LMDP policy's graph sampling")
 
 

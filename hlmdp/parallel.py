@@ -185,7 +185,12 @@ def add_backend_arguments(p: argparse.ArgumentParser, *, what: str) -> None:
         choices=BACKENDS,
         help=f"where {what} runs (the results are the same on every backend)",
     )
-    p.add_argument("--workers", type=int, default=None, help=f"worker count of {what} on process/ray/dask")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help=f"worker count of {what} on process/ray/dask (default: one per core)",
+    )
     p.add_argument("--address", default=None, help="ray/dask cluster address (default: start a local one)")
 
 
