@@ -22,6 +22,13 @@ Policies, all evaluated by :func:`hlmdp.evaluate.evaluate` (``eval_episodes`` ep
   position (the same cells the LMDP plans over) and the actions are the 9 controls ``{-1, 0, 1}^2`` -- so
   both methods see the same discretisation; Q-learning has no model, the LMDP has the sampled graph.
 * Random: uniform actions from the env's action space (Box for MuJoCo).
+* PPO (stable-baselines3, where it is installed): ``PPO("MlpPolicy")`` trained for ``ppo_timesteps`` env
+  steps per seed on the task (its ``seed`` the evaluation seed), then evaluated through its own
+  ``predict(obs, deterministic=True)``. Where stable-baselines3 is absent the results say so
+  (``ppo.available`` False, with the reason) and the row is left out; nothing fails.
+* Optimum: the fewest steps from each evaluation episode's start to the goal along the support of the
+  passive dynamics (breadth-first search; on the MuJoCo scenes the cell graph's macro-steps, a bound of the
+  discretised problem, not of the physics), on the very starts the policies are scored from.
 
 ``reachers`` (LMDP vs random only): ``hlmdp/Reacher2Macro-v0``, ``hlmdp/Reacher2-v0`` and dm_control's
 ``hlmdp/DMC-reacher-easy-v0`` with a new random target every episode, which the LMDP policy reads from the
@@ -31,17 +38,22 @@ the cell, so one Q table cannot serve every target).
 Per seed (:func:`run_seed`: seeds run on any backend and resume) every policy's per-episode success and
 steps; :func:`combine` pools them exactly as :func:`hlmdp.evaluate.evaluate` pools several seeds.
 
-Results: per env and task, ``lmdp`` / ``random`` / ``qlearning[budget]`` each with ``success`` (mean),
-``success_sd`` (spread over seeds) and ``steps`` (mean env steps, failures counted at the limit).
+Results: per env and task, ``lmdp`` / ``random`` / ``qlearning[budget]`` / ``ppo`` (None without
+stable-baselines3) each with ``success`` (mean), ``success_sd`` (spread over seeds) and ``steps`` (mean env
+steps, failures counted at the limit), and ``optimum`` (``steps``: the mean shortest path); ``ppo``
+(top level): ``available``, ``timesteps`` and, without stable-baselines3, the ``reason``.
 """
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
 
 from hlmdp.envs.cell_action_env import CellActionEnv
 from hlmdp.evaluate import evaluate
@@ -82,6 +94,48 @@ class GymComparisonConfig(Config):
     eval_episodes: int = 20
     qlearning: dict[str, Any] = field(default_factory=dict)
     reachers: tuple[str, ...] = ("hlmdp/Reacher2Macro-v0", "hlmdp/Reacher2-v0", "hlmdp/DMC-reacher-easy-v0")
+    ppo_timesteps: int = 20_000
+
+
+PPO_MISSING = "stable-baselines3 is not installed (pip install -e '.[sb3]'): no PPO row"
+
+
+def _ppo_available() -> bool:
+    return importlib.util.find_spec("stable_baselines3") is not None
+
+
+def _train_ppo(env: gym.Env, seed: int, timesteps: int):
+    """stable-baselines3's PPO (default hyper-parameters) trained for ``timesteps`` steps on ``env``, whose
+    task is already set (the env keeps it across resets)."""
+    from stable_baselines3 import PPO  # optional: only where stable-baselines3 is installed
+
+    return PPO("MlpPolicy", env, seed=seed, verbose=0, device="cpu").learn(total_timesteps=timesteps)
+
+
+def _graph_distance(P_II: sp.csr_matrix, goals: np.ndarray) -> np.ndarray:
+    """``(n,)`` fewest transitions from every interior state to a goal along the support of ``P_II`` (BFS on
+    the reversed edges from the goals)."""
+    A = sp.csr_matrix((P_II != 0).astype(np.float64).T)
+    return csgraph.shortest_path(A, unweighted=True, indices=np.asarray(goals, dtype=np.int64)).min(axis=0)
+
+
+def _optimum(env: gym.Env, opts: dict, seed: int, episodes: int, graph=None) -> np.ndarray:
+    """Shortest-path steps from the start of each of :func:`hlmdp.evaluate.evaluate`'s episodes of ``seed``
+    (reset with the same seeds and options); ``graph``: the MuJoCo cell graph (None: a grid env)."""
+    starts, goals, P_II = [], None, None
+    for e in range(episodes):
+        obs, _ = env.reset(seed=seed * 100_003 + e, options=opts)
+        starts.append(obs)
+    if graph is None:
+        task = env.unwrapped.task_description()
+        P_II, goals, states = task.lmdp.P_II, task.goal_states, np.asarray(starts, dtype=np.int64)
+    else:
+        sc = env.unwrapped.scene
+        names = opts["goal"] if isinstance(opts["goal"], list) else [opts["goal"]]
+        goals = np.unique(np.concatenate([graph.region_cells(sc.tasks[g]) for g in names]))
+        P_II, nq = graph.lmdp.P_II, graph.grid.d
+        states = graph.locate(np.asarray(starts)[:, :nq])
+    return _graph_distance(P_II, goals)[states]
 
 
 def _episodes(res: dict) -> dict:
@@ -163,27 +217,36 @@ def run_seed(config: GymComparisonConfig, seed: int) -> dict:
                     episodes=E, seeds=seeds, options=opts,
                 )  # fmt: skip
                 r["qlearning"][str(b)] = _episodes(res)
+            r.update(_extra_rows(config, env, opts, seed, None if spec["kind"] == "grid" else graph))
             rec[name] = r
         env.close()
         out["envs"][label] = rec
 
     reach: dict = {}
     for env_id in config.reachers:
-        lm_res = evaluate(
-            env_id,
-            lambda e, s: lmdp_policy(e, seed=s),
-            episodes=E,
-            seeds=seeds,
-        )
+        lm_res = evaluate(env_id, lambda e, s: lmdp_policy(e, seed=s), episodes=E, seeds=seeds)
         rnd = evaluate(env_id, lambda e, s: RandomPolicy(e.action_space), episodes=E, seeds=seeds)
         reach[env_id] = {"lmdp": _episodes(lm_res), "random": _episodes(rnd)}
     out["reachers"] = reach
     return out
 
 
+def _extra_rows(config: GymComparisonConfig, env: gym.Env, opts: dict, seed: int, graph) -> dict:
+    """One seed's shortest-path ``optimum`` per episode and, where stable-baselines3 is installed, the PPO
+    row (after the other policies, so their numbers do not depend on it)."""
+    E = config.eval_episodes
+    out: dict = {"optimum": {"steps": _optimum(env, opts, seed, E, graph)}}
+    if _ppo_available():
+        train = lambda e, s: _train_ppo(e, s, config.ppo_timesteps)  # noqa: E731 - a (env, seed) factory
+        out["ppo"] = _episodes(evaluate(env, train, episodes=E, seeds=[seed], options=opts))
+    return out
+
+
 def combine(config: GymComparisonConfig, per_seed: list[dict]) -> dict:
     """Pool the seeds into the summaries (``success``, ``success_sd``, ``steps``) of every policy."""
-    out: dict = {"budgets": list(config.budgets), "envs": {}}
+    ppo = {"available": all("ppo" in p["envs"][label]["base"] for p in per_seed for label in config.envs)}
+    ppo.update({"timesteps": config.ppo_timesteps} | ({} if ppo["available"] else {"reason": PPO_MISSING}))
+    out: dict = {"budgets": list(config.budgets), "envs": {}, "ppo": ppo}
     for label in config.envs:
         recs = [p["envs"][label] for p in per_seed]
         rec: dict = {"env_id": recs[0]["env_id"], "composition_error": recs[0]["composition_error"]}
@@ -194,6 +257,8 @@ def combine(config: GymComparisonConfig, per_seed: list[dict]) -> dict:
                 "lmdp": _summary([x["lmdp"] for x in rs]),
                 "random": _summary([x["random"] for x in rs]),
                 "qlearning": {b: _summary([x["qlearning"][b] for x in rs]) for b in rs[0]["qlearning"]},
+                "ppo": _summary([x["ppo"] for x in rs]) if ppo["available"] else None,
+                "optimum": {"steps": float(np.mean([x["optimum"]["steps"] for x in rs]))},
             }
         out["envs"][label] = rec
     out["reachers"] = {
@@ -203,37 +268,58 @@ def combine(config: GymComparisonConfig, per_seed: list[dict]) -> dict:
     return out
 
 
+def _panel(ax, rec: dict, budgets: np.ndarray, metric: str, ppo: dict) -> None:
+    """One env's ``metric`` (success or steps) against Q-learning's budget, with the other policies' levels."""
+    for task, colour in (("base", "C0"), ("composed", "C3")):
+        r = rec[task]
+        q = [r["qlearning"][str(int(b))] for b in budgets]
+        m = np.array([x[metric] for x in q])
+        sd = np.array([x["success_sd"] for x in q]) if metric == "success" else None
+        ax.errorbar(budgets, m, yerr=sd, fmt="o-", color=colour, capsize=3, label=f"Q-learning, {task}")
+        ax.axhline(r["lmdp"][metric], color=colour, ls="--", label=f"LMDP (0 episodes), {task}")
+        ax.axhline(r["random"][metric], color=colour, ls=":", alpha=0.7, label=f"random, {task}")
+        if r.get("ppo") is not None:
+            ax.axhline(
+                r["ppo"][metric], color=colour, ls="-.", label=f"PPO ({ppo['timesteps']} steps), {task}"
+            )
+        if metric == "steps" and "optimum" in r:
+            ax.axhline(
+                r["optimum"]["steps"], color=colour, ls="-", lw=2, alpha=0.35, label=f"shortest path, {task}"
+            )
+    ax.set_xscale("symlog", linthresh=1)
+    ax.set_xlim(-0.1, budgets.max() * 1.5)
+    ax.set_xticks(budgets, labels=[str(int(b)) for b in budgets])  # the budgets run, not 10^k
+    ax.minorticks_off()
+    ax.set_xlabel("Q-learning training episodes")
+    ax.grid(alpha=0.3)
+
+
 def plot(record: dict):
     plt = pyplot()
     res = record["results"]
     budgets = np.asarray(res["budgets"], dtype=float)
     labels = list(res["envs"])
-    fig, axes = plt.subplots(1, len(labels), figsize=(4.2 * len(labels), 3.6), squeeze=False)
-    for ax, label in zip(axes[0], labels, strict=True):
+    ppo = res.get("ppo", {"available": False, "reason": PPO_MISSING})
+    fig, axes = plt.subplots(2, len(labels), figsize=(4.6 * len(labels), 7.0), squeeze=False)
+    for c, label in enumerate(labels):
         rec = res["envs"][label]
-        for task, colour in (("base", "C0"), ("composed", "C3")):
-            r = rec[task]
-            q = [r["qlearning"][str(int(b))] for b in budgets]
-            m = np.array([x["success"] for x in q])
-            sd = np.array([x["success_sd"] for x in q])
-            ax.errorbar(budgets, m, yerr=sd, fmt="o-", color=colour, capsize=3, label=f"Q-learning, {task}")
-            ax.axhline(r["lmdp"]["success"], color=colour, ls="--", label=f"LMDP (0 episodes), {task}")
-            ax.axhline(r["random"]["success"], color=colour, ls=":", alpha=0.7, label=f"random, {task}")
-        ax.set_xscale("symlog", linthresh=1)
-        ax.set_xlim(-0.1, budgets.max() * 1.5)
-        ax.text(
+        _panel(axes[0, c], rec, budgets, "success", ppo)
+        axes[0, c].set(ylim=(-0.03, 1.03), ylabel="success rate", title=rec["env_id"])
+        axes[0, c].title.set_fontsize(9)
+        axes[0, c].text(
             0.02, 0.03,
             f"LMDP: base {rec['base']['lmdp']['success']:.2f}, composed {rec['composed']['lmdp']['success']:.2f}",
-            transform=ax.transAxes, fontsize=7,
+            transform=axes[0, c].transAxes, fontsize=7,
         )  # fmt: skip
-        ax.set_ylim(-0.03, 1.03)
-        ax.set_xlabel("Q-learning training episodes")
-        ax.set_ylabel("success rate")
-        ax.set_title(f"{rec['env_id']}", fontsize=9)
-        ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=6, loc="center right")
-    fig.suptitle("LMDP zero-shot vs Q-learning vs random (composed task = OR of two goals)", fontsize=10)
-    fig.tight_layout()
+        _panel(axes[1, c], rec, budgets, "steps", ppo)
+        axes[1, c].set(ylabel="steps per episode (failures at the limit)", ylim=(0, None))
+    handles, names = axes[1][0].get_legend_handles_labels()  # the steps panel has every line
+    fig.legend(handles, names, loc="lower center", ncol=4, fontsize=7)
+    note = "" if ppo["available"] else f"\n{ppo['reason']}"
+    fig.suptitle(
+        f"LMDP zero-shot vs Q-learning vs random (composed task = OR of two goals){note}", fontsize=10
+    )
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     return fig
 
 
@@ -250,6 +336,7 @@ EXPERIMENT = Experiment(
     quick=replace(
         FULL,
         seeds=2,
+        ppo_timesteps=512,
         envs=("FourRooms", "PointMassFourRooms"),
         budgets=(0, 10, 100),
         eval_episodes=5,
