@@ -40,7 +40,7 @@ from hlmdp.envs.descriptions import MuJoCoTask
 from hlmdp.envs.dm_control_env import DMControlEnv
 from hlmdp.mujoco.scenes import fingertip
 from hlmdp.policies import Observation, Policy, as_policy
-from hlmdp.utils import as_generator, check_count
+from hlmdp.utils import as_generator, check_count, progress
 
 __all__ = ["MPPIPolicy", "TaskReward", "episode_returns", "seconds_per_step"]
 
@@ -296,10 +296,12 @@ def episode_returns(
     """
     if max_steps is not None:
         check_count("max_steps", max_steps, 1)
-    policy = as_policy(policy)
+    policy = as_policy(policy, action_space=env.action_space)  # a stable-baselines3 model or a function too
     seeds = [int(s) for s in seeds]
     returns, lengths, spent = np.zeros(len(seeds)), np.zeros(len(seeds), dtype=np.int64), 0.0
-    for e, seed in enumerate(seeds):
+    for e, seed in enumerate(
+        progress(seeds, desc=f"episodes ({type(policy).__name__})")
+    ):  # full episodes: long
         obs, _ = env.reset(seed=seed)
         policy.reset(seed)
         t = 0

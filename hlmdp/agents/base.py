@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
-from hlmdp.utils import as_generator, progress, quiet_progress
+from hlmdp.utils import as_generator, progress
 
 __all__ = [
     "BatchedLearner",
@@ -270,6 +270,5 @@ def run_sequence(
             agent.set_task(task)
         else:
             agent.set_task(task, start(j, task))
-        with quiet_progress():  # one bar over the tasks, none per task
-            parts.append(agent.train(epochs, max_steps))
+        parts.append(agent.train(epochs, max_steps))  # its own bar moves per epoch under the tasks' bar
     return Curves.concatenate(parts)
