@@ -12,8 +12,10 @@ on ``z`` when it is there and on ``log z`` otherwise, so a task solved in linear
 exactly the solver's ``z``. :meth:`Desirability.solve` owns the fallback from the linear to the
 log-space solve. The controlled dynamics are computed once per task and cached.
 
-Another kind of task with the same two arrays (e.g. a desirability that is the principal eigenvector of
-``diag(q) P``, with an average cost beside it) is built with the same constructor.
+An *average-cost* task (a per-state cost and no goal: Todorov 2009, :mod:`hlmdp.average`) has the same
+two arrays, ``z`` the principal eigenvector of ``diag(q) P_II`` over the interior states and ``z = 0`` on
+the boundary (an exit the controlled dynamics never take); :meth:`Desirability.from_average_cost` builds
+it, and its :attr:`Desirability.average_cost` is the optimal cost per step.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from hlmdp.average import average_cost
 from hlmdp.lmdp import LMDP
 from hlmdp.solvers import UnderflowError, controlled
 
@@ -45,7 +48,11 @@ class Desirability:
 
     Attributes:
         lmdp, z, log_z: as given (read-only arrays, copied from the caller's).
+        average_cost: the optimal average cost per step of an average-cost task
+            (:meth:`from_average_cost`), None for a first-exit task.
     """
+
+    average_cost: float | None = None
 
     def __init__(self, lmdp: LMDP, log_z: np.ndarray, z: np.ndarray | None = None) -> None:
         if not isinstance(lmdp, LMDP):
@@ -100,6 +107,41 @@ class Desirability:
     def from_log_z(cls, lmdp: LMDP, log_z: np.ndarray) -> Desirability:
         """A desirability given in log space (plans use ``log z``, which may lie far below float64's range)."""
         return cls(lmdp, log_z)
+
+    @classmethod
+    def from_average_cost(
+        cls,
+        lmdp: LMDP,
+        cost: np.ndarray,
+        *,
+        lam: float = 1.0,
+        passive: sp.spmatrix | None = None,
+        method: str = "power",
+        tol: float = 1e-10,
+    ) -> Desirability:
+        """The average-cost task of a per-state ``cost`` ``(n_interior,)`` on the interior states
+        (Todorov 2009; :func:`hlmdp.average.average_cost`): ``z`` the principal eigenvector of
+        ``diag(exp(-cost / lam)) P_II``, ``z = 0`` on the boundary; :attr:`average_cost` is set.
+
+        ``passive`` is the interior passive dynamics (rows summing to at most 1; default the LMDP's
+        ``P_II`` with each row rescaled to sum to 1, i.e. without its exits, so a shadow-boundary LMDP
+        (appendix A.1) solves the problem of its sampled dynamics: its shadow exits are the same share of
+        every row and would only scale ``eta``).
+        """
+        n = lmdp.n_interior
+        if passive is None:
+            P = lmdp.P_II.tocsr()
+            sums = np.asarray(P.sum(axis=1)).ravel()
+            passive = sp.diags(np.where(sums > 0, 1.0 / np.where(sums > 0, sums, 1.0), 0.0)) @ P
+        elif passive.shape != (n, n):
+            raise ValueError(f"passive must be (n_interior, n_interior) = ({n}, {n}), got {passive.shape}")
+        sol = average_cost(passive, cost, lam=lam, method=method, tol=tol)
+        exits = np.full(lmdp.n_boundary, -np.inf)
+        log_z = np.concatenate([sol.log_z, exits])
+        z = None if sol.z is None else np.concatenate([sol.z, np.zeros(lmdp.n_boundary)])
+        out = cls(lmdp, log_z, z)
+        out.average_cost = sol.average_cost
+        return out
 
     # ----------------------------------------------------------------------------------- planning
     @property
