@@ -32,10 +32,11 @@ def check_model(model: mujoco.MjModel, settings: GridSettings) -> None:
     """``ValueError`` unless the model fits the grid: hinge/slide joints only, one grid dimension per
     ``qpos`` entry, and at least one actuator, each with a control range."""
     d = len(settings.cells)
-    if model.nq != d or model.nv != model.nq:
+    if model.nq != settings.nq or model.nv != model.nq:
+        per = "qpos and one per qvel entry (phase=True)" if settings.phase else "qpos entry"
         raise ValueError(
             f"the grid has {d} dimensions but the model has nq={model.nq}, nv={model.nv}; the discretiser "
-            f"needs hinge/slide joints only (nq == nv) and one grid dimension per qpos entry"
+            f"needs hinge/slide joints only (nq == nv) and one grid dimension per {per}"
         )
     allowed = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     bad = [j for j in range(model.njnt) if int(model.jnt_type[j]) not in allowed]

@@ -38,6 +38,13 @@ class GridSettings:
         chunk: free cells per sampling chunk (the unit of parallel work; chunk ``k`` draws its starts
             and controls from ``SeedSequence(seed, spawn_key=(k,))``, so the graph depends on the
             chunk size but never on the backend or worker count).
+        phase: False (a rest-state graph): the cells cut ``qpos`` and every macro-step brakes to rest.
+            True (a phase-space graph): the cells cut ``(qpos, qvel)`` (``2 nq`` dimensions, the
+            velocities last, never wrapping), a start is drawn in the whole cell (moving), and a
+            macro-step holds its control without braking (``brake`` must be 0). A landing beyond a
+            velocity bound is clipped to the edge cell, as a landing beyond a joint limit is (and counted
+            in the report's ``landings_outside``): the graph stays closed, so every cell keeps a
+            successor and the average-cost problem (:mod:`hlmdp.average`) has no exits.
     """
 
     cells: tuple[int, ...]
@@ -53,6 +60,7 @@ class GridSettings:
     cost: float = 0.1
     seed: int = 0
     chunk: int = 64
+    phase: bool = False
 
     def __post_init__(self) -> None:
         cells, lo, hi, wrap = self._grid_fields()
@@ -74,6 +82,18 @@ class GridSettings:
         self._set("cost", float(self.cost))
         self._set("walls", bool(self.walls))
         self._set("seed", int(self.seed))
+        if not isinstance(self.phase, bool | np.bool_):
+            raise TypeError(f"phase must be a bool, got {self.phase!r}")
+        self._set("phase", bool(self.phase))
+        if self.phase and self.brake != 0:
+            raise ValueError(
+                f"a phase-space graph holds its control without braking: brake must be 0, got {self.brake}"
+            )
+        if self.phase and (len(cells) % 2 or any(wrap[len(cells) // 2 :])):
+            raise ValueError(
+                f"phase=True needs cells for qpos then qvel (an even count, got {len(cells)}) and no wrapping "
+                f"velocity dimension (wrap {wrap})"
+            )
 
     def _set(self, name: str, value: object) -> None:
         object.__setattr__(self, name, value)  # normalising the fields of a frozen dataclass
@@ -101,7 +121,17 @@ class GridSettings:
         return cells, lo, hi, wrap
 
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The settings as a dict (the cache key's); ``phase`` only when True, so a rest-state graph keeps
+        the key it had before phase-space graphs existed."""
+        out = dataclasses.asdict(self)
+        if not out["phase"]:
+            del out["phase"]
+        return out
+
+    @property
+    def nq(self) -> int:
+        """``qpos`` dimensions of the grid (half of them in a phase-space graph)."""
+        return len(self.cells) // 2 if self.phase else len(self.cells)
 
     def replace(self, **changes: object) -> GridSettings:
         return dataclasses.replace(self, **changes)

@@ -122,9 +122,14 @@ def sample_chunk(chunk: SampleChunk, space: CellSpace | None = None) -> dict[str
     landings (at least :data:`DRIFT_SAMPLES` over all chunks) is continued with zero control for
     :data:`DRIFT_STEPS` steps to measure the residual drift.
 
+    A phase-space chunk (``settings.phase``) draws its starts in the whole ``(qpos, qvel)`` cell and holds
+    each control for ``hold`` steps without braking; nothing is left to drift (the velocity is part of
+    the cell), so its ``drift`` is ``[0]``.
+
     Returns:
-        ``start``, ``end`` ``(m * samples, d)`` qpos and ``ctrl`` ``(m * samples, nu)`` (cell-major,
-        ``m = stop - start``), ``drift`` ``(k,)`` in cells, ``steps`` (physics steps of the macro-steps).
+        ``start``, ``end`` ``(m * samples, d)`` grid coordinates (``qpos``; ``(qpos, qvel)`` for a
+        phase-space graph) and ``ctrl`` ``(m * samples, nu)`` (cell-major, ``m = stop - start``),
+        ``drift`` ``(k,)`` in cells, ``steps`` (physics steps of the macro-steps).
     """
     s = chunk.settings
     space = cell_space(chunk.xml, s) if space is None else space
@@ -142,6 +147,11 @@ def sample_chunk(chunk: SampleChunk, space: CellSpace | None = None) -> dict[str
     n_drift = min(m * M, -(-DRIFT_SAMPLES * m // n))  # ceil(DRIFT_SAMPLES * m / n): >= DRIFT_SAMPLES in all
     pick = rng.choice(m * M, size=n_drift, replace=False)
     with Simulator(model, nthread=chunk.nthread) as sim:
+        if s.phase:  # a moving start in the whole (qpos, qvel) cell, no brake: the state is the cell
+            final = sim.macro(sim.states_at(start[:, : s.nq], start[:, s.nq :]), ctrl, s.hold, 0)
+            check_divergence(sim, len(start))
+            end = np.concatenate([final[:, sim.qpos], final[:, sim.qvel]], axis=1)
+            return {"start": start, "ctrl": ctrl, "end": end, "drift": np.zeros(1), "steps": int(sim.steps)}
         final = sim.macro(sim.states_at(start), ctrl, s.hold, s.brake)
         steps = sim.steps
         end = final[:, sim.qpos]

@@ -1,0 +1,108 @@
+"""Phase-space cell graphs: cells over (qpos, qvel), moving starts, no brake; the average-cost task on them."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from hlmdp.average import average_cost
+from hlmdp.mujoco.cache import cache_key
+from hlmdp.mujoco.discretise import build_graph
+from hlmdp.mujoco.grid import GridSettings
+from hlmdp.mujoco.simulator import Simulator
+
+# dm_control's pendulum in miniature: a 1 kg mass on a 0.5 m pole, torque 1 (less than m g l = 4.9, so it
+# must swing up), theta = 0 upright.
+PENDULUM = """
+<mujoco model="tiny pendulum">
+  <option timestep="0.02"><flag contact="disable"/></option>
+  <worldbody>
+    <body name="pole" pos="0 0 .6">
+      <joint name="hinge" type="hinge" axis="0 1 0" damping="0.1"/>
+      <geom name="pole" type="capsule" fromto="0 0 0 0 0 0.5" size="0.02" mass="0"/>
+      <geom name="mass" type="sphere" pos="0 0 0.5" size="0.05" mass="1"/>
+    </body>
+  </worldbody>
+  <actuator><motor joint="hinge" gear="1" ctrlrange="-1 1" ctrllimited="true"/></actuator>
+</mujoco>
+"""
+
+
+def pendulum_settings(**kw):
+    base = dict(
+        cells=(24, 16), lo=(-np.pi, -10.0), hi=(np.pi, 10.0), wrap=(True, False), hold=3, brake=0,
+        samples=16, phase=True, chunk=64,
+    )  # fmt: skip
+    return GridSettings(**(base | kw))
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return build_graph(PENDULUM, pendulum_settings(), name="tiny_pendulum", cache=False, nthread=1)
+
+
+def test_samples_are_the_simulated_macro_steps_from_moving_starts(pendulum):
+    g, S = pendulum, pendulum.samples
+    assert g.n == 24 * 16 and S["start"].shape[1] == 2 and S["end"].shape[1] == 2
+    np.testing.assert_array_equal(np.asarray(g.counts.sum(axis=1)).ravel(), 16)
+    assert np.ptp(S["start"][:, 1]) > 15  # starts move: velocities across the whole range
+    pick = np.arange(0, len(S["ctrl"]), 97)
+    with Simulator(g.model, nthread=1) as sim:  # the stored landing is hold steps of the stored control
+        fin = sim.macro(sim.states_at(S["start"][pick, :1], S["start"][pick, 1:]), S["ctrl"][pick], 3, 0)
+    np.testing.assert_array_equal(
+        np.concatenate([fin[:, sim.qpos], fin[:, sim.qvel]], axis=1), S["end"][pick]
+    )
+    np.testing.assert_array_equal(g.locate(S["end"][pick]), S["next"][pick])
+    # the landing's cell follows the velocity: theta moves by about omega * hold * dt
+    moved = g.grid.delta(S["end"][:, :1], S["start"][:, :1])[:, 0]
+    assert np.corrcoef(moved, S["start"][:, 1])[0, 1] > 0.9
+
+
+def test_average_cost_plans_the_swing_up(pendulum):
+    g = pendulum
+    theta, omega = g.centres[:, 0], g.centres[:, 1]
+    cost = (1 - np.cos(theta)) / 2  # 0 upright, 1 hanging (a test cost; the suite's reward is the env's)
+    P = (g.counts / g.settings.samples).tocsr()
+    sol = average_cost(P, cost, lam=0.3)
+    up = (np.abs(theta) < 0.3) & (np.abs(omega) < 1.5)
+    assert sol.log_z[up].mean() > sol.log_z[~up].mean()
+    U = P.multiply(np.exp(sol.log_z)[None, :]).tocsr()
+    U = sp.diags(1 / np.asarray(U.sum(axis=1)).ravel()) @ U
+
+    def stationary_cost(T):
+        x = np.full(g.n, 1 / g.n)
+        for _ in range(3000):
+            x = T.T @ x
+        return float(x @ cost)
+
+    passive = stationary_cost(P)
+    assert stationary_cost(U) < 0.5 * passive  # the controlled chain spends its time near the top
+    assert sol.average_cost < passive
+
+
+def test_rest_state_settings_keep_their_cache_key():
+    rest = GridSettings(cells=(4, 4), lo=(0, 0), hi=(1, 1))
+    assert "phase" not in rest.as_dict()  # the key of every graph built before phase-space graphs existed
+    assert rest.as_dict() == GridSettings(cells=(4, 4), lo=(0, 0), hi=(1, 1), phase=False).as_dict()
+    assert cache_key(PENDULUM, pendulum_settings()) != cache_key(
+        PENDULUM, pendulum_settings(phase=False, cells=(24,), lo=(-np.pi,), hi=(np.pi,), wrap=(True,))
+    )
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"brake": 5}, "brake must be 0"),
+        ({"cells": (24, 16, 3), "lo": (0, 0, 0), "hi": (1, 1, 1), "wrap": (True, False, False)}, "even"),
+        ({"wrap": (True, True)}, "velocity"),
+        ({"phase": "yes"}, "phase must be a bool"),
+    ],
+)
+def test_bad_phase_settings(kw, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        pendulum_settings(**kw)
+
+
+def test_phase_grid_must_match_the_model():
+    bad = pendulum_settings(cells=(4, 4, 4, 4), lo=(0,) * 4, hi=(1,) * 4, wrap=(False,) * 4)
+    with pytest.raises(ValueError, match="qvel entry"):
+        build_graph(PENDULUM, bad, name="bad", cache=False)
