@@ -14,8 +14,12 @@ Observation layouts:
 
 * ``obs_layout="flat"``: dm_control's observation dict flattened in its key order.
 * ``obs_layout="hlmdp"``: the layout of hlmdp's own MuJoCo envs, so one policy runs on both:
-  ``[qpos(n), qvel(n)]`` for point_mass, ``[qpos(n), qvel(n), target_xy(2)]`` for reacher
-  (``target_xy`` the target centre in world metres, read from ``geom_xpos``).
+  ``[qpos(n), qvel(n)]`` for point_mass and the swing-ups (pendulum, cartpole, acrobot),
+  ``[qpos(n), qvel(n), target_xy(2)]`` for reacher (``target_xy`` the target centre in world metres,
+  read from ``geom_xpos``). Unlimited hinges are reported as the physics holds them (not wrapped).
+
+:meth:`DMControlEnv.rewards_at` evaluates the suite's own reward at given states on a copy of the
+physics (a cell graph's per-cell cost comes from it, so no reward is re-written by hand).
 
 Rendering goes through ``mujoco.Renderer`` on the task's model (dm_control's own OSMesa contexts print
 exceptions at interpreter exit), and :meth:`close` frees the renderer and the physics.
@@ -41,6 +45,7 @@ from hlmdp.envs.registry import check_box_action
 __all__ = ["DMControlEnv"]
 
 _LAYOUTS = ("flat", "hlmdp")
+HLMDP_LAYOUT_DOMAINS = ("reacher", "point_mass", "pendulum", "cartpole", "acrobot")
 
 
 class DMControlEnv(gym.Env):
@@ -68,8 +73,10 @@ class DMControlEnv(gym.Env):
             raise ValueError(f"obs_layout must be one of {_LAYOUTS}, got {obs_layout!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if obs_layout == "hlmdp" and domain not in ("reacher", "point_mass"):
-            raise ValueError("obs_layout='hlmdp' is defined for reacher and point_mass only; use 'flat'")
+        if obs_layout == "hlmdp" and domain not in HLMDP_LAYOUT_DOMAINS:
+            raise ValueError(
+                f"obs_layout='hlmdp' is defined for {', '.join(HLMDP_LAYOUT_DOMAINS)} only; use 'flat'"
+            )
         self.domain, self.task, self.obs_layout = domain, task, obs_layout
         self.success_reward = float(success_reward)
         if not isinstance(terminate_on_success, bool | np.bool_):
@@ -115,6 +122,33 @@ class DMControlEnv(gym.Env):
     def target_xy(self) -> np.ndarray:
         """``(2,)`` world (x, y) of the target centre this episode (``geom_xpos`` of the target geom)."""
         return np.array(self.physics.named.data.geom_xpos["target", :2], dtype=np.float64)
+
+    def rewards_at(
+        self, qpos: np.ndarray, qvel: np.ndarray | None = None, ctrl: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``(E,)`` the suite's own ``get_reward`` at the states ``(qpos, qvel)`` ``(E, nq)``, ``(E, nv)`` with
+        controls ``ctrl`` ``(E, nu)`` (default: at rest, zero control), this episode's task (its target).
+
+        Evaluated on a copy of the physics (``mj_forward`` at each state), so the episode is untouched.
+        """
+        phys = self.physics
+        m = phys.model
+        qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+        E = len(qpos)
+        qvel = np.zeros((E, m.nv)) if qvel is None else np.atleast_2d(np.asarray(qvel, dtype=np.float64))
+        ctrl = np.zeros((E, m.nu)) if ctrl is None else np.atleast_2d(np.asarray(ctrl, dtype=np.float64))
+        for name, a, k in (("qpos", qpos, m.nq), ("qvel", qvel, m.nv), ("ctrl", ctrl, m.nu)):
+            if a.shape != (E, k) or not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be finite with shape ({E}, {k}), got {a.shape}")
+        copy = phys.copy(share_model=True)
+        d = copy.data
+        out = np.empty(E)
+        for i in range(E):  # the suite's reward is a per-physics Python function: one state at a time
+            d.qpos[:], d.qvel[:], d.ctrl[:] = qpos[i], qvel[i], ctrl[i]
+            mujoco.mj_forward(m.ptr, d.ptr)
+            out[i] = float(self._env.task.get_reward(copy))
+        copy.free()
+        return out
 
     def _obs(self, ts) -> np.ndarray:
         if self.obs_layout == "flat":

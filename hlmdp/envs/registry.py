@@ -43,6 +43,9 @@ DMC_ENV_IDS: dict[str, dict[str, Any]] = {
     "hlmdp/DMC-reacher-easy-v0": {"domain": "reacher", "task": "easy"},
     "hlmdp/DMC-reacher-hard-v0": {"domain": "reacher", "task": "hard"},
     "hlmdp/DMC-point_mass-easy-v0": {"domain": "point_mass", "task": "easy"},
+    "hlmdp/DMC-pendulum-swingup-v0": {"domain": "pendulum", "task": "swingup"},
+    "hlmdp/DMC-cartpole-swingup-v0": {"domain": "cartpole", "task": "swingup"},
+    "hlmdp/DMC-acrobot-swingup-v0": {"domain": "acrobot", "task": "swingup"},
 }
 
 # id -> kwargs of hlmdp.envs.mujoco_env:MuJoCoEnv. "...-v0": one env step = one physics step (0.02 s);

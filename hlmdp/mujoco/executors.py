@@ -188,7 +188,8 @@ class Decision:
 
     @cached_property
     def x(self) -> np.ndarray:
-        """``(A, nq)`` true positions (the ``mjSTATE_FULLPHYSICS`` layout: ``[time, qpos, qvel, ...]``)."""
+        """``(A, d)`` true grid coordinates: positions (``(qpos, qvel)`` on a phase-space graph; the
+        ``mjSTATE_FULLPHYSICS`` layout is ``[time, qpos, qvel, ...]``)."""
         return self.states[:, 1 : 1 + self.graph.grid.d]
 
     @cached_property
@@ -205,11 +206,13 @@ class Decision:
         return self.task.interior_log_z if self.task.z is None else self.task.z[:n]
 
     def macro(self, ctrl: np.ndarray) -> np.ndarray:
-        """``(A, C, nq)`` landings of ``C`` controls ``(A, C, nu)`` per state, simulated one macro-step ahead."""
+        """``(A, C, d)`` landings of ``C`` controls ``(A, C, nu)`` per state, simulated one macro-step ahead,
+        in the grid's coordinates (``qpos``; ``(qpos, qvel)`` on a phase-space graph, whose macro-step has
+        no brake: the ``mjSTATE_FULLPHYSICS`` layout ``[time, qpos, qvel, ...]`` has them side by side)."""
         A, C = ctrl.shape[:2]
         st = self.graph.settings
         fk = self.sim.macro(np.repeat(self.states, C, axis=0), ctrl.reshape(A * C, -1), st.hold, st.brake)
-        return fk[:, self.sim.qpos].reshape(A, C, -1)
+        return fk[:, 1 : 1 + self.graph.grid.d].reshape(A, C, -1)
 
 
 def _register(name: str, **flags: bool) -> Callable[[Rule], Rule]:

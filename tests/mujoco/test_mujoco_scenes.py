@@ -18,7 +18,7 @@ def test_every_scene_compiles_and_sampling_model_drops_decoration(name):
     full = load_model(name)
     bare = load_model(name, render=False)
     assert "<include" not in read_model(name)
-    assert full.nq == bare.nq == len(SCENES[name].cells)
+    assert full.nq == bare.nq == SCENES[name].discretisation.nq  # a phase-space scene has 2 nq cells
     skybox = int(mujoco.mjtTexture.mjTEXTURE_SKYBOX)
     assert skybox in full.tex_type.tolist()
     assert skybox not in bare.tex_type.tolist()

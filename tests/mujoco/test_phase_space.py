@@ -106,3 +106,48 @@ def test_phase_grid_must_match_the_model():
     bad = pendulum_settings(cells=(4, 4, 4, 4), lo=(0,) * 4, hi=(1,) * 4, wrap=(False,) * 4)
     with pytest.raises(ValueError, match="qvel entry"):
         build_graph(PENDULUM, bad, name="bad", cache=False)
+
+
+def test_receding_executor_scores_phase_space_landings(pendulum):
+    from hlmdp.desirability import Desirability
+    from hlmdp.mujoco.executors import ExecutorOptions, choose_controls
+
+    g = pendulum
+    cost = (1 - np.cos(g.centres[:, 0])) / 2
+    task = Desirability.from_average_cost(g.lmdp, cost, lam=0.3, passive=(g.counts / 16).tocsr())
+    with Simulator(g.model, nthread=1) as sim:
+        # just past upright and falling right: the executor pushes back (negative torque)
+        state = sim.states_at(np.array([[0.15]]), np.array([[1.0]]))
+        ctrl, _ = choose_controls(
+            g, task, state, ExecutorOptions.of("receding"), rng=np.random.default_rng(0), sim=sim
+        )
+    assert ctrl[0, 0] < 0
+
+
+def test_phase_policy_on_dm_control_pendulum():
+    import gymnasium as gym
+
+    from hlmdp.baselines import episode_returns
+    from hlmdp.phase_policy import PhaseLMDPPolicy
+
+    env = gym.make("hlmdp/DMC-pendulum-swingup-v0", terminate_on_success=False)
+    u = env.unwrapped
+    env.reset(seed=3)
+    q0 = np.array(u.physics.data.qpos)
+    r = u.rewards_at(np.array([[0.0], [np.pi], [0.1]]))
+    np.testing.assert_array_equal(r, [1.0, 0.0, 1.0])  # the suite's 8-degree upright bound
+    np.testing.assert_array_equal(u.physics.data.qpos, q0)  # the episode is untouched
+    with pytest.raises(ValueError, match="qpos must be finite with shape"):
+        u.rewards_at(np.zeros((2, 3)))
+    overrides = {"cells": (60, 40), "samples": 8}  # a tiny graph: the test checks the wiring, not the score
+    pol = PhaseLMDPPolicy.for_env(env, seed=0, graph_overrides=overrides)
+    assert pol.graph.settings.phase and pol.task.average_cost is not None
+    res = episode_returns(env, pol, [5, 6], max_steps=400)
+    rand = episode_returns(
+        env, type("R", (), {"act": lambda self, o: env.action_space.sample()})(), [5, 6], max_steps=400
+    )
+    assert res["returns"].mean() > rand["returns"].mean() + 30  # it swings up within 6 s; random does not
+    assert pol.decisions == 2 * -(-400 // 3)
+    with pytest.raises(ValueError, match="obs_layout='hlmdp'"):
+        PhaseLMDPPolicy.for_env("hlmdp/DMC-reacher-easy-v0")
+    env.close()
