@@ -43,6 +43,9 @@ def test_terminate_on_success_false_runs_to_the_time_limit(env_id):
         # park the effector on the target every step: reward 1, success flagged, but no termination
         if env.unwrapped.domain == "reacher":
             phys.data.qvel[:] = 0
+        elif env.unwrapped.domain in ("pendulum", "cartpole", "acrobot"):  # upright, centred, at rest
+            phys.data.qpos[:] = 0
+            phys.data.qvel[:] = 0
         else:
             phys.data.qpos[:] = phys.named.model.geom_pos["target", :2]
             phys.data.qvel[:] = 0
@@ -52,8 +55,8 @@ def test_terminate_on_success_false_runs_to_the_time_limit(env_id):
         assert not term
         if trunc:
             break
-    assert steps == 1000  # dm_control's 20 s at 0.02 s per step
-    if env.unwrapped.domain == "point_mass":
+    assert steps == 1000  # dm_control's 20 s at 0.02 s per step (cartpole, acrobot: 10 s at 0.01 s)
+    if env.unwrapped.domain != "reacher":
         assert hits == 1000
     env.close()
 
