@@ -67,25 +67,14 @@ from typing import Any
 import numpy as np
 from scipy.optimize import nnls
 
-from hlmdp.agents.base import Curves, learning_rate, run_sequence
+from hlmdp.agents.base import Curves, learning_rate
 from hlmdp.agents.zlearning import ZLearning, update_target
 from hlmdp.hierarchy import Hierarchy, Library, higher_layer
 from hlmdp.lmdp import LMDP
 from hlmdp.solvers import controlled
 from hlmdp.tasks import task_basis
 
-# Curves, ZLearning, learning_rate and run_sequence are re-exported for callers that import them from here.
-__all__ = [
-    "Curves",
-    "DeepMLMDP",
-    "OnlineMLMDP",
-    "ZLearning",
-    "expected_episode_steps",
-    "geometric_blend",
-    "learning_rate",
-    "library_estimate",
-    "run_sequence",
-]
+__all__ = ["DeepMLMDP", "OnlineMLMDP", "expected_episode_steps", "geometric_blend", "library_estimate"]
 
 WEIGHTINGS = ("narrative", "literal", "geometric")
 FITS = ("plain", "weighted", "nnls")
@@ -466,12 +455,12 @@ class OnlineMLMDP(ZLearning):
         a = learning_rate(self.epoch[r], self.alpha0, self.decay)
         z_l[r, t] += a * (target - z_l[r, t])
 
-    def train(self, epochs: int, max_steps: int, *, quiet: bool = True, overlap: bool = False) -> Curves:
+    def train(self, epochs: int, max_steps: int, *, overlap: bool = False) -> Curves:
         """As :meth:`ZLearning.train`; ``overlap=True`` is refused with ``higher="learned"`` (the higher
         layers' transitions are tracked per episode)."""
         if overlap and self.z_up:
             raise ValueError("overlap=True is not supported with higher='learned'; use overlap=False")
-        return super().train(epochs, max_steps, quiet=quiet, overlap=overlap)
+        return super().train(epochs, max_steps, overlap=overlap)
 
     def _episode(self, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
         for at in self._at:  # every layer starts the episode nowhere: its first state is read at a consult

@@ -77,7 +77,7 @@ class LocalOnly:
         return self.pd.control(obs[:nq], obs[nq : 2 * nq], target).astype(np.float32)
 
 
-def make_policy(name: str, env: Any, config: DmcBenchmarkConfig, quiet: bool) -> Any:
+def make_policy(name: str, env: Any, config: DmcBenchmarkConfig) -> Any:
     """The policy ``name`` for ``env`` (each is reset with the episode's seed by :func:`episode_returns`)."""
     if name == "lmdp":
         return MuJoCoLMDPPolicy.for_env(env, seed=0)
@@ -98,7 +98,7 @@ def _lookahead(policy: Any, steps: int) -> float:
     return 0.0
 
 
-def run(config: DmcBenchmarkConfig, seeds: list[int], *, quiet: bool | None = None) -> dict:
+def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
     for t in config.tasks:
         if t not in TASKS:
             raise ValueError(f"unknown task {t!r}; choose from {TASKS}")
@@ -122,7 +122,7 @@ def run(config: DmcBenchmarkConfig, seeds: list[int], *, quiet: bool | None = No
         for key in ("returns", "time_in_target", "first_contact"):
             out[key][task] = {}
         for name in config.policies:
-            policy = make_policy(name, env, config, bool(quiet))
+            policy = make_policy(name, env, config)
             if name == "lmdp":
                 out["sample_steps"][task] = int(policy.graph.report["physics_steps"])
                 rep = policy.graph.report

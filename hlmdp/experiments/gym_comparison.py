@@ -119,7 +119,7 @@ def _composition_error(lm, goal_sets: list[np.ndarray]) -> float:
     return float(np.max(np.abs(Z[:n].sum(axis=1) - z_or[:n]) / z_or[:n]))
 
 
-def run_seed(config: GymComparisonConfig, seed: int, *, quiet: bool) -> dict:
+def run_seed(config: GymComparisonConfig, seed: int) -> dict:
     """One seed: per-episode success and steps of every policy on every env and task (pooled by :func:`combine`)."""
     budgets = list(config.budgets)
     E = config.eval_episodes

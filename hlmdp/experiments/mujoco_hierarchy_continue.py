@@ -41,7 +41,7 @@ def _name(sizes) -> str:
     return layer_name(sizes, "k") if len(sizes) == 1 else layer_name(sizes)
 
 
-def run(config: MujocoContinueConfig, seeds, *, quiet):
+def run(config: MujocoContinueConfig, seeds):
     out = {}
     for key, g in config.graphs.items():
         graph = discretise(g.scene, **g.overrides)
@@ -53,7 +53,7 @@ def run(config: MujocoContinueConfig, seeds, *, quiet):
         named = {_name(s): hier[tuple(s)] for s in specs}
         agents = compare(
             lm, tasks, named, config.highers, seeds, epochs=config.epochs, max_steps=config.max_steps,
-            nongoal=config.nongoal, quiet=quiet,
+            nongoal=config.nongoal,
         )  # fmt: skip
         optimal = [expected_episode_steps(lm, lm.solve(q), q, config.max_steps)["mean_steps"] for q in tasks]
         ratios = {n: a["ratio_to_flat"] for n, a in agents.items() if n != "flat"}
