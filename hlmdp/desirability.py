@@ -12,7 +12,7 @@ on ``z`` when it is there and on ``log z`` otherwise, so a task solved in linear
 exactly the solver's ``z``. :meth:`Desirability.solve` owns the fallback from the linear to the
 log-space solve. The controlled dynamics are computed once per task and cached.
 
-An *average-cost* task (a per-state cost and no goal: Todorov 2009, :mod:`hlmdp.average`) has the same
+An *average-cost* task (a per-state cost and no goal: Todorov 2009, :mod:`hlmdp.solvers.average_cost`) has the same
 two arrays, ``z`` the principal eigenvector of ``diag(q) P_II`` over the interior states and ``z = 0`` on
 the boundary (an exit the controlled dynamics never take); :meth:`Desirability.from_average_cost` builds
 it, and its :attr:`Desirability.average_cost` is the optimal cost per step.
@@ -25,9 +25,8 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from hlmdp.average import average_cost
 from hlmdp.lmdp import LMDP
-from hlmdp.solvers import UnderflowError, controlled
+from hlmdp.solvers import UnderflowError, average_cost, controlled
 
 __all__ = ["UNDERFLOW", "Desirability"]
 
@@ -120,7 +119,7 @@ class Desirability:
         tol: float = 1e-10,
     ) -> Desirability:
         """The average-cost task of a per-state ``cost`` ``(n_interior,)`` on the interior states
-        (Todorov 2009; :func:`hlmdp.average.average_cost`): ``z`` the principal eigenvector of
+        (Todorov 2009; :func:`hlmdp.solvers.average_cost`): ``z`` the principal eigenvector of
         ``diag(exp(-cost / lam)) P_II``, ``z = 0`` on the boundary; :attr:`average_cost` is set.
 
         ``passive`` is the interior passive dynamics (rows summing to at most 1; default the LMDP's

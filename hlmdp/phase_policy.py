@@ -2,7 +2,7 @@
 
 :class:`PhaseLMDPPolicy` acts on a phase-space cell graph (:class:`hlmdp.mujoco.grid.GridSettings` with
 ``phase=True``: cells over ``(qpos, qvel)``, macro-steps that hold a sampled control without braking) with
-the *average-cost* task of the suite's own reward (Todorov 2009, :mod:`hlmdp.average`; the thesis is
+the *average-cost* task of the suite's own reward (Todorov 2009, :mod:`hlmdp.solvers.average_cost`; the thesis is
 first-exit throughout, this formulation is not in it):
 
 * the cell cost is ``1 - r``, ``r`` the suite's ``get_reward`` on the physics set to the cell's centre at

@@ -44,7 +44,7 @@ class GridSettings:
             macro-step holds its control without braking (``brake`` must be 0). A landing beyond a
             velocity bound is clipped to the edge cell, as a landing beyond a joint limit is (and counted
             in the report's ``landings_outside``): the graph stays closed, so every cell keeps a
-            successor and the average-cost problem (:mod:`hlmdp.average`) has no exits.
+            successor and the average-cost problem (:mod:`hlmdp.solvers.average_cost`) has no exits.
     """
 
     cells: tuple[int, ...]

@@ -18,7 +18,9 @@ The functions take any object with the LMDP's attributes (:class:`LMDPLike`) and
 rest of the package; :class:`~hlmdp.lmdp.LMDP`'s solving methods call them. Modules by concern:
 :mod:`~hlmdp.solvers.linear` (first-exit linear solves), :mod:`~hlmdp.solvers.iterative` (fixed-point
 iterations), :mod:`~hlmdp.solvers.log_space` (``log z``), :mod:`~hlmdp.solvers.dynamics` (controlled
-dynamics, hitting times).
+dynamics, hitting times), :mod:`~hlmdp.solvers.average_cost` (the *average-cost* LMDP of a per-state cost
+with no goal, Todorov 2009: ``z`` the principal eigenvector of ``diag(q) P``; not the thesis' first-exit
+formulation, and it takes ``P`` and a cost rather than an LMDP).
 """
 
 from __future__ import annotations
@@ -27,6 +29,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hlmdp.solvers._base import ConvergenceWarning, LMDPLike, UnderflowError, UnderflowWarning
+from hlmdp.solvers.average_cost import (
+    AVERAGE_METHODS,
+    AverageCost,
+    average_cost,
+    average_cost_residual,
+    log_matvec,
+)
 from hlmdp.solvers.dynamics import controlled, hitting_times
 from hlmdp.solvers.iterative import (
     inverse_power_iteration,
@@ -38,10 +47,14 @@ from hlmdp.solvers.linear import bellman_residual, direct, factorise
 from hlmdp.solvers.log_space import log_bellman_residual, log_solve
 
 __all__ = [
+    "AVERAGE_METHODS",
+    "AverageCost",
     "ConvergenceWarning",
     "LMDPLike",
     "UnderflowError",
     "UnderflowWarning",
+    "average_cost",
+    "average_cost_residual",
     "bellman_residual",
     "controlled",
     "direct",
@@ -49,6 +62,7 @@ __all__ = [
     "hitting_times",
     "inverse_power_iteration",
     "log_bellman_residual",
+    "log_matvec",
     "log_solve",
     "power_iteration",
     "solve",

@@ -4,9 +4,13 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from hlmdp import average
-from hlmdp.average import AVERAGE_METHODS, average_cost, average_cost_residual
-from hlmdp.solvers import ConvergenceWarning
+from hlmdp.solvers import (
+    AVERAGE_METHODS,
+    ConvergenceWarning,
+    average_cost,
+    average_cost_residual,
+    log_matvec,
+)
 
 
 def random_chain(n: int, k: int, seed: int, *, leak: float = 0.0) -> sp.csr_matrix:
@@ -144,8 +148,8 @@ def test_inputs_are_not_written():
 def test_log_matvec_is_exact_at_any_scale():
     P = random_chain(10, 3, 2)
     x = np.random.default_rng(1).normal(size=10)
-    np.testing.assert_allclose(average.log_matvec(P, x), np.log(P @ np.exp(x)), atol=1e-12)
-    np.testing.assert_allclose(average.log_matvec(P, x - 5000.0), np.log(P @ np.exp(x)) - 5000.0, atol=1e-9)
+    np.testing.assert_allclose(log_matvec(P, x), np.log(P @ np.exp(x)), atol=1e-12)
+    np.testing.assert_allclose(log_matvec(P, x - 5000.0), np.log(P @ np.exp(x)) - 5000.0, atol=1e-9)
 
 
 def test_desirability_of_an_average_cost_task_on_a_shadow_boundary_lmdp():

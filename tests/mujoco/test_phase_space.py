@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from hlmdp.average import average_cost
 from hlmdp.mujoco.cache import cache_key
 from hlmdp.mujoco.discretise import build_graph
 from hlmdp.mujoco.grid import GridSettings
 from hlmdp.mujoco.simulator import Simulator
+from hlmdp.solvers import average_cost
 
 # dm_control's pendulum in miniature: a 1 kg mass on a 0.5 m pole, torque 1 (less than m g l = 4.9, so it
 # must swing up), theta = 0 upright.

@@ -31,8 +31,9 @@ Solvers (``method=``), measured on sampled cell graphs of 1e4-2e5 states:
   tolerance is relative to ``||z||``, so on its own it leaves the small entries of ``z`` (the far states a
   policy ranks) wrong.
 
-The functions take a square CSR ``P`` and a cost vector and import nothing from the rest of the package
-above the core; :meth:`hlmdp.desirability.Desirability.from_average_cost` builds a task from them.
+The functions take a square CSR ``P`` and a cost vector (not an LMDP: an average-cost problem has no
+boundary) and import nothing from the rest of the package; re-exported from :mod:`hlmdp.solvers`;
+:meth:`hlmdp.desirability.Desirability.from_average_cost` builds a task from them.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from hlmdp.solvers import TINY, ConvergenceWarning, _check_iters, _check_tol
+from hlmdp.solvers._base import TINY, ConvergenceWarning, _check_iters, _check_tol
 
 __all__ = ["AVERAGE_METHODS", "AverageCost", "average_cost", "average_cost_residual", "log_matvec"]
 
