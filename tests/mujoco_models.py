@@ -46,3 +46,20 @@ def tiny_settings(**kw):
     )
     base.update(kw)
     return GridSettings(**base)
+
+
+# dm_control's pendulum in miniature: a 1 kg mass on a 0.5 m pole, torque 1 (less than m g l = 4.9, so it
+# must swing up), theta = 0 upright.
+PENDULUM = """
+<mujoco model="tiny pendulum">
+  <option timestep="0.02"><flag contact="disable"/></option>
+  <worldbody>
+    <body name="pole" pos="0 0 .6">
+      <joint name="hinge" type="hinge" axis="0 1 0" damping="0.1"/>
+      <geom name="pole" type="capsule" fromto="0 0 0 0 0 0.5" size="0.02" mass="0"/>
+      <geom name="mass" type="sphere" pos="0 0 0.5" size="0.05" mass="1"/>
+    </body>
+  </worldbody>
+  <actuator><motor joint="hinge" gear="1" ctrlrange="-1 1" ctrllimited="true"/></actuator>
+</mujoco>
+"""

@@ -146,8 +146,7 @@ class CellSpace:
                     off = (nb[:, k] < 0) | (nb[:, k] >= g.cells[k])
                 nb = np.clip(nb, 0, g.cells - 1)
                 shrink[:, k] = off | self.blocked[g.flat(nb)]
-        lo_c = g.cell_lo(multi)
-        return lo_c + margin * shrink_lo, lo_c + g.width - margin * shrink_hi
+        return g.cell_lo(multi) + margin * shrink_lo, g.cell_hi(multi) - margin * shrink_hi
 
     @property
     def box_lo(self) -> np.ndarray:

@@ -90,8 +90,9 @@ def random_starts(
         ok[graph.region_cells(exclude)] = False
     cells = rng.choice(np.flatnonzero(ok), size=n)
     m = graph.settings.margin
-    lo = graph.grid.cell_lo(graph.grid.unflat(graph.flat[cells])) + m
-    return lo + rng.random((n, graph.grid.d)) * (graph.grid.width - 2 * m)
+    multi = graph.grid.unflat(graph.flat[cells])
+    lo = graph.grid.cell_lo(multi) + m
+    return lo + rng.random((n, graph.grid.d)) * (graph.grid.cell_width(multi) - 2 * m)
 
 
 def execute(

@@ -162,7 +162,7 @@ class CellGraph:
         full = np.full(gr.n_all, floor)
         full[self.flat] = np.where(finite, lz, floor)
         q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))[:, : gr.d]
-        y = (q - gr.lo) / gr.width - 0.5
+        y = gr.coord(q) - 0.5  # cell centres are at cell coordinates i + 0.5
         i0 = np.floor(y).astype(np.int64)
         f = y - i0
         out = np.zeros(len(q))

@@ -45,6 +45,15 @@ class GridSettings:
             velocity bound is clipped to the edge cell, as a landing beyond a joint limit is (and counted
             in the report's ``landings_outside``): the graph stays closed, so every cell keeps a
             successor and the average-cost problem (:mod:`hlmdp.solvers.average_cost`) has no exits.
+        warp: None (uniform cells) or ``(d,)`` exponents ``g >= 1``, one per dimension: cells denser about
+            ``focus`` where the task needs resolution (the upright balance of a swing-up, a fixed target).
+            The rule: cells are uniform in ``u`` in ``[-1, 1]`` and a point is ``x = focus + h * sign(u)
+            |u|**g``, ``h = hi - focus`` above the focus and ``focus - lo`` below; so with ``c`` cells the
+            cells at the focus are ``(2 / c)**(g - 1)`` times and those at the bounds about ``g`` times the
+            uniform width (``g = 1``: uniform on either side of the focus). An odd ``c`` puts a cell centre
+            on the focus. Not with ``walls``.
+        focus: ``(d,)`` the point the warp is dense about (default the origin; inside ``(lo, hi)`` in every
+            warped dimension).
     """
 
     cells: tuple[int, ...]
@@ -61,22 +70,25 @@ class GridSettings:
     seed: int = 0
     chunk: int = 64
     phase: bool = False
+    warp: tuple[float, ...] | None = None
+    focus: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         cells, lo, hi, wrap = self._grid_fields()
-        width = (np.array(hi) - np.array(lo)) / np.array(cells)
+        self._check_warp(cells, lo, hi)
         for name, least in (("hold", 1), ("brake", 0), ("samples", 1), ("chunk", 1)):
             self._set(name, check_count(name, getattr(self, name), least))
         if not self.alpha > 0:
             raise ValueError(f"alpha must be > 0 (shadow exits need positive probability), got {self.alpha}")
         if not self.cost >= 0:
             raise ValueError(f"cost must be >= 0 (r_I = -cost <= 0), got {self.cost}")
-        if not 0 <= self.margin < width.min() / 2:
-            raise ValueError(
-                f"margin must be in [0, half the smallest cell = {width.min() / 2:.4g}), got {self.margin}"
-            )
         for name, value in (("cells", cells), ("lo", lo), ("hi", hi), ("wrap", wrap)):
             self._set(name, value)
+        smallest = Grid(self).smallest_width()
+        if not 0 <= self.margin < smallest / 2:
+            raise ValueError(
+                f"margin must be in [0, half the smallest cell = {smallest / 2:.4g}), got {self.margin}"
+            )
         self._set("margin", float(self.margin))
         self._set("alpha", float(self.alpha))
         self._set("cost", float(self.cost))
@@ -94,6 +106,36 @@ class GridSettings:
                 f"phase=True needs cells for qpos then qvel (an even count, got {len(cells)}) and no wrapping "
                 f"velocity dimension (wrap {wrap})"
             )
+
+    def _check_warp(self, cells: tuple[int, ...], lo: tuple[float, ...], hi: tuple[float, ...]) -> None:
+        """``warp`` (``g >= 1`` per dimension) and ``focus`` (inside the warped dimensions) as tuples, or
+        both None; ``ValueError`` otherwise."""
+        d = len(cells)
+        if self.warp is None:
+            if self.focus is not None:
+                raise ValueError("focus is the centre of a warp: give warp too (or neither)")
+            return
+        try:
+            warp = tuple(float(g) for g in np.atleast_1d(self.warp))
+            focus = (0.0,) * d if self.focus is None else tuple(float(f) for f in np.atleast_1d(self.focus))
+        except (TypeError, ValueError) as err:
+            raise TypeError(f"warp and focus must be sequences of numbers: {err}") from None
+        if len(warp) != d or len(focus) != d:
+            raise ValueError(
+                f"warp and focus need one entry per dimension ({d}), got {len(warp)}, {len(focus)}"
+            )
+        if not all(np.isfinite(g) and g >= 1 for g in warp):
+            raise ValueError(f"warp exponents must be finite and >= 1 (1: uniform), got {warp}")
+        bad = [k for k in range(d) if warp[k] != 1 and not lo[k] < focus[k] < hi[k]]
+        if bad:
+            k = bad[0]
+            raise ValueError(
+                f"dimension {k}: the focus {focus[k]} must lie inside (lo, hi) = ({lo[k]}, {hi[k]})"
+            )
+        if self.walls:
+            raise ValueError("warp is for grids without walls (the wall tests assume uniform cells)")
+        self._set("warp", warp)
+        self._set("focus", focus)
 
     def _set(self, name: str, value: object) -> None:
         object.__setattr__(self, name, value)  # normalising the fields of a frozen dataclass
@@ -121,11 +163,12 @@ class GridSettings:
         return cells, lo, hi, wrap
 
     def as_dict(self) -> dict:
-        """The settings as a dict (the cache key's); ``phase`` only when True, so a rest-state graph keeps
-        the key it had before phase-space graphs existed."""
+        """The settings as a dict (the cache key's); ``phase``, ``warp`` and ``focus`` only when set, so a
+        uniform rest-state graph keeps the key it had before phase-space graphs and warps existed."""
         out = dataclasses.asdict(self)
-        if not out["phase"]:
-            del out["phase"]
+        for name in ("phase", "warp", "focus"):  # defaults: not in the key
+            if not out[name]:
+                del out[name]
         return out
 
     @property
@@ -138,20 +181,61 @@ class GridSettings:
 
 
 class Grid:
-    """Row-major grid of cells over ``qpos``: multi-index ``(d,)`` <-> flat index, wrapping where asked."""
+    """Row-major grid of cells over the grid's coordinates: multi-index ``(d,)`` <-> flat index, wrapping
+    where asked; uniform cells, or cells warped about a focus (:attr:`GridSettings.warp`).
+
+    Points map to *cell coordinates* ``t`` (:meth:`coord`: cell ``i`` of a dimension is ``i <= t < i + 1``)
+    and back (:meth:`point`); every other method goes through them, so a warped grid differs from a
+    uniform one in those two maps only (a uniform grid keeps its original arithmetic, bit for bit).
+    """
 
     def __init__(self, settings: GridSettings) -> None:
         self.cells = np.array(settings.cells, dtype=np.int64)
         self.lo = np.array(settings.lo)
         self.hi = np.array(settings.hi)
         self.wrap = np.array(settings.wrap, dtype=bool)
-        self.width = (self.hi - self.lo) / self.cells
+        self.width = (self.hi - self.lo) / self.cells  # the uniform width (nominal on a warped grid)
         self.d = len(self.cells)
         self.n_all = int(np.prod(self.cells))
+        self.warp = None if settings.warp is None else np.array(settings.warp, dtype=np.float64)
+        self.focus = None if settings.focus is None else np.array(settings.focus, dtype=np.float64)
+
+    def coord(self, x: np.ndarray) -> np.ndarray:
+        """``(E, d)`` cell coordinates of points ``(E, d)`` (a warped grid folds wrapping dimensions first)."""
+        x = np.asarray(x, dtype=np.float64)
+        if self.warp is None:
+            return (x - self.lo) / self.width
+        period = self.hi - self.lo
+        x = np.where(self.wrap, self.lo + np.mod(x - self.lo, period), x)
+        h = np.where(x >= self.focus, self.hi - self.focus, self.focus - self.lo)
+        s = (x - self.focus) / h
+        u = np.sign(s) * np.abs(s) ** (1.0 / self.warp)
+        return (u + 1.0) / 2.0 * self.cells
+
+    def point(self, t: np.ndarray) -> np.ndarray:
+        """Points of cell coordinates ``t`` (the inverse of :meth:`coord`)."""
+        t = np.asarray(t, dtype=np.float64)
+        if self.warp is None:
+            return self.lo + t * self.width
+        u = 2.0 * t / self.cells - 1.0
+        s = np.sign(u) * np.abs(u) ** self.warp
+        return self.focus + np.where(s >= 0, self.hi - self.focus, self.focus - self.lo) * s
+
+    def edges(self, k: int) -> np.ndarray:
+        """``(cells[k] + 1,)`` the cell edges of dimension ``k``."""
+        t = np.zeros((self.cells[k] + 1, self.d))
+        t[:, k] = np.arange(self.cells[k] + 1)
+        return self.point(t)[:, k]
+
+    def smallest_width(self) -> float:
+        """The narrowest cell of any dimension."""
+        if self.warp is None:
+            return float(self.width.min())
+        return float(min(np.diff(self.edges(k)).min() for k in range(self.d)))
 
     def multi(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cell multi-indices ``(E, d)`` of points ``(E, d)`` and a ``(E,)`` flag for clipped (outside) points."""
-        y = (np.asarray(x, dtype=np.float64) - self.lo) / self.width
+        y = self.coord(x)
         y = np.where(self.wrap, np.mod(y, self.cells), y)
         idx = np.floor(y).astype(np.int64)
         outside = np.any((idx < 0) | (idx >= self.cells), axis=1)
@@ -164,10 +248,22 @@ class Grid:
         return np.stack(np.unravel_index(np.asarray(flat), tuple(self.cells)), axis=-1)
 
     def cell_lo(self, multi: np.ndarray) -> np.ndarray:
-        return self.lo + np.asarray(multi) * self.width
+        return self.point(multi)
+
+    def cell_width(self, multi: np.ndarray) -> np.ndarray:
+        """``(..., d)`` widths of the cells ``multi`` (the uniform width, broadcast, on a uniform grid)."""
+        if self.warp is None:
+            return np.broadcast_to(self.width, np.shape(multi))
+        m = np.asarray(multi)
+        return self.point(m + 1) - self.point(m)
+
+    def cell_hi(self, multi: np.ndarray) -> np.ndarray:
+        return self.cell_lo(multi) + self.width if self.warp is None else self.point(np.asarray(multi) + 1)
 
     def centre(self, multi: np.ndarray) -> np.ndarray:
-        return self.lo + (np.asarray(multi) + 0.5) * self.width
+        """Cell centres: the points of cell coordinate ``multi + 0.5`` (on a warped grid not the midpoint
+        of the cell's bounds, but the node :meth:`hlmdp.mujoco.graph.CellGraph.interpolated_log_z` uses)."""
+        return self.point(np.asarray(multi) + 0.5)
 
     def corners(self, multi: np.ndarray) -> np.ndarray:
         """``(n, 2**d, d)`` corner points of the cells ``(n, d)``."""
