@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from hlmdp.lmdp import LMDP
-from hlmdp.solvers import UnderflowError, average_cost, controlled
+from hlmdp.solvers import UnderflowError, average_cost, controlled, finite_horizon
 
 __all__ = ["UNDERFLOW", "Desirability"]
 
@@ -117,6 +117,7 @@ class Desirability:
         passive: sp.spmatrix | None = None,
         method: str = "power",
         tol: float = 1e-10,
+        horizon: int | None = None,
     ) -> Desirability:
         """The average-cost task of a per-state ``cost`` ``(n_interior,)`` on the interior states
         (Todorov 2009; :func:`hlmdp.solvers.average_cost`): ``z`` the principal eigenvector of
@@ -126,6 +127,10 @@ class Desirability:
         ``P_II`` with each row rescaled to sum to 1, i.e. without its exits, so a shadow-boundary LMDP
         (appendix A.1) solves the problem of its sampled dynamics: its shadow exits are the same share of
         every row and would only scale ``eta``).
+
+        ``horizon``: None solves the stationary problem (``method``, ``tol``); a number of steps gives the
+        finite-horizon desirability of the same cost instead (:func:`hlmdp.solvers.finite_horizon`, a
+        fixed number of sparse products; :attr:`average_cost` is then its last step's cost rate).
         """
         n = lmdp.n_interior
         if passive is None:
@@ -134,7 +139,10 @@ class Desirability:
             passive = sp.diags(np.where(sums > 0, 1.0 / np.where(sums > 0, sums, 1.0), 0.0)) @ P
         elif passive.shape != (n, n):
             raise ValueError(f"passive must be (n_interior, n_interior) = ({n}, {n}), got {passive.shape}")
-        sol = average_cost(passive, cost, lam=lam, method=method, tol=tol)
+        if horizon is None:
+            sol = average_cost(passive, cost, lam=lam, method=method, tol=tol)
+        else:
+            sol = finite_horizon(passive, cost, lam=lam, steps=horizon)
         exits = np.full(lmdp.n_boundary, -np.inf)
         log_z = np.concatenate([sol.log_z, exits])
         z = None if sol.z is None else np.concatenate([sol.z, np.zeros(lmdp.n_boundary)])

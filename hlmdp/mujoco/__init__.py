@@ -4,7 +4,7 @@ Modules, in the order data flows: ``grid`` (settings, cells over ``qpos``), ``mj
 compiling), ``cells`` (the cell space: a compiled model on its grid), ``scenes`` (the registry: MJCF +
 regions + default settings), ``simulator`` (batched macro-steps), ``sampling`` (chunks of sampled
 macro-steps), ``graph`` (the cell graph, an :class:`hlmdp.LMDP`), ``cache`` (graphs on disk),
-``discretise`` (build or load a graph), ``control`` (the local PD controller near a target),
+``phase_scenes`` (dm_control's tasks on phase-space graphs), ``discretise`` (build or load a graph), ``control`` (the local PD controller near a target),
 ``executors`` (the registered decision rules), ``execute`` (the batch loop of episodes in the simulator),
 ``render``.
 
@@ -16,6 +16,7 @@ Example:
     >>> execute(g, task, goal, random_starts(g, 16, exclude=goal, seed=0), "greedy", seed=0).metrics()
 """
 
+import hlmdp.mujoco.phase_scenes  # noqa: F401 (registers the phase-space scenes)
 from hlmdp.mujoco.cells import CellSpace
 from hlmdp.mujoco.discretise import build_graph, discretise
 from hlmdp.mujoco.execute import Episodes, execute, random_starts

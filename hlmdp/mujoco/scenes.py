@@ -11,11 +11,10 @@ discretisation :class:`~hlmdp.mujoco.grid.GridSettings` (the grid ``cells``, ``l
 control) and named tasks. A task is a :class:`Region`: a :class:`BoxRegion` or a :class:`DiscRegion` in
 ``qpos`` (point masses) or a :class:`TargetRegion` in fingertip space (reachers).
 
-dm_control's own suite tasks are scenes too (``dmc_reacher``, ``dmc_point_mass``, and the phase-space
-swing-ups ``dmc_pendulum``, ``dmc_cartpole``, ``dmc_acrobot``: file
-``"dm_control:<domain>"``): their XML is read through ``dm_control.suite`` and resolved like ours, so the
-graph of a suite task is sampled from exactly the physics its benchmark runs, through the same
-discretiser and cache.
+dm_control's own suite tasks are scenes too (``dmc_reacher``, ``dmc_point_mass``, file
+``"dm_control:<domain>"``; their phase-space scenes are in :mod:`hlmdp.mujoco.phase_scenes`): their XML is
+read through ``dm_control.suite`` and resolved like ours, so the graph of a suite task is sampled from
+exactly the physics its benchmark runs, through the same discretiser and cache.
 """
 
 from __future__ import annotations
@@ -370,66 +369,6 @@ register(
         ),
         tasks={"target": DiscRegion((0.0, 0.0), 0.015, label="point_mass-easy target, r .015")},
         tags=("point_mass", "2d", "dm_control"),
-    )
-)
-
-
-# dm_control's swing-ups on phase-space graphs (cells over (qpos, qvel), hold without brake; the velocity
-# bounds hold the swings the torque limits allow, and a landing beyond them is clipped to the edge cell).
-# pendulum: 120 x 100 cells, 32 samples, hold 3: 1.15e6 physics steps.
-register(
-    Scene(
-        name="dmc_pendulum",
-        file=DM_CONTROL_PREFIX + "pendulum",
-        discretisation=GridSettings(
-            cells=(120, 100),
-            lo=(-np.pi, -10.0),
-            hi=(np.pi, 10.0),
-            wrap=(True, False),
-            hold=3,
-            brake=0,
-            samples=32,
-            phase=True,
-            chunk=256,
-        ),
-        tags=("pendulum", "phase", "dm_control"),
-    )
-)
-# cartpole (x, theta, xdot, thetadot) and acrobot (shoulder, elbow and their velocities): 4-D, RK4.
-register(
-    Scene(
-        name="dmc_cartpole",
-        file=DM_CONTROL_PREFIX + "cartpole",
-        discretisation=GridSettings(
-            cells=(15, 36, 15, 30),
-            lo=(-1.8, -np.pi, -4.0, -12.0),
-            hi=(1.8, np.pi, 4.0, 12.0),
-            wrap=(False, True, False, False),
-            hold=4,
-            brake=0,
-            samples=16,
-            phase=True,
-            chunk=1024,
-        ),
-        tags=("cartpole", "phase", "dm_control"),
-    )
-)
-register(
-    Scene(
-        name="dmc_acrobot",
-        file=DM_CONTROL_PREFIX + "acrobot",
-        discretisation=GridSettings(
-            cells=(24, 24, 12, 12),
-            lo=(-np.pi, -np.pi, -10.0, -20.0),
-            hi=(np.pi, np.pi, 10.0, 20.0),
-            wrap=(True, True, False, False),
-            hold=5,
-            brake=0,
-            samples=8,
-            phase=True,
-            chunk=1024,
-        ),
-        tags=("acrobot", "phase", "dm_control"),
     )
 )
 

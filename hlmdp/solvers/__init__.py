@@ -34,6 +34,7 @@ from hlmdp.solvers.average_cost import (
     AverageCost,
     average_cost,
     average_cost_residual,
+    finite_horizon,
     log_matvec,
 )
 from hlmdp.solvers.dynamics import controlled, hitting_times
@@ -59,6 +60,7 @@ __all__ = [
     "controlled",
     "direct",
     "factorise",
+    "finite_horizon",
     "hitting_times",
     "inverse_power_iteration",
     "log_bellman_residual",

@@ -31,6 +31,13 @@ Solvers (``method=``), measured on sampled cell graphs of 1e4-2e5 states:
   tolerance is relative to ``||z||``, so on its own it leaves the small entries of ``z`` (the far states a
   policy ranks) wrong.
 
+:func:`finite_horizon` solves the *finite-horizon* problem of the same cost (Todorov 2009's first-exit
+relative with a fixed number of steps): with ``steps`` steps to go and no final cost, ``z_H = 1`` and
+``z_t = diag(q) P z_{t+1}``, i.e. ``steps`` unshifted power steps from ones. It needs no convergence, so its
+cost is fixed (``steps`` sparse products): for a task whose cost changes every episode (a reacher's target)
+a horizon longer than the longest reach gives the policy of the average-cost solution at a fraction of its
+iterations (the receding executor re-plans from every state, so ``z`` is a receding-horizon value).
+
 The functions take a square CSR ``P`` and a cost vector (not an LMDP: an average-cost problem has no
 boundary) and import nothing from the rest of the package; re-exported from :mod:`hlmdp.solvers`;
 :meth:`hlmdp.desirability.Desirability.from_average_cost` builds a task from them.
@@ -48,7 +55,14 @@ import scipy.sparse.linalg as spla
 
 from hlmdp.solvers._base import TINY, ConvergenceWarning, _check_iters, _check_tol
 
-__all__ = ["AVERAGE_METHODS", "AverageCost", "average_cost", "average_cost_residual", "log_matvec"]
+__all__ = [
+    "AVERAGE_METHODS",
+    "AverageCost",
+    "average_cost",
+    "average_cost_residual",
+    "finite_horizon",
+    "log_matvec",
+]
 
 AVERAGE_METHODS = ("power", "log_power", "eigs")
 
@@ -63,7 +77,8 @@ class AverageCost:
         log_eta: log of the principal eigenvalue ``eta``.
         lam: the control-cost weight ``lambda``.
         iterations: power steps taken (linear and log space together).
-        method: the solver.
+        method: the solver (``"finite_horizon"`` for :func:`finite_horizon`, whose ``log_eta`` is the growth
+            of its last step: it tends to the average-cost ``eta`` as the horizon grows).
     """
 
     log_z: np.ndarray
@@ -271,3 +286,46 @@ def average_cost_residual(P: Any, cost: Any, solution: AverageCost) -> float:
     if np.any(np.isfinite(g) != live):
         return float("inf")
     return float(np.max(np.abs(solution.log_eta + x[live] - g[live]), initial=0.0))
+
+
+def finite_horizon(P: Any, cost: Any, *, lam: float = 1.0, steps: int) -> AverageCost:
+    """The finite-horizon desirability ``z = (diag(q) P)**steps 1`` of a per-state cost (no final cost).
+
+    ``z`` is rescaled to ``max z = 1`` after every step (a scale leaves ``u* ∝ p z`` unchanged); where it
+    falls below float64's normal range at a state whose successors keep it, the remaining steps run in log
+    space (:func:`log_matvec`), so ``log z`` stays exact.
+
+    Args:
+        P: ``(n, n)`` passive dynamics (rows summing to at most 1), as for :func:`average_cost`.
+        cost: ``(n,)`` per-step state cost.
+        lam: the KL weight ``lambda`` (``> 0``).
+        steps: the horizon, in steps of ``P`` (``>= 1``).
+
+    Returns:
+        :class:`AverageCost` with ``method="finite_horizon"`` and ``iterations=steps``.
+    """
+    P, cost, lam = _check(P, cost, lam)
+    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
+        raise ValueError(f"steps must be a positive int (the horizon), got {steps!r}")
+    log_q = -cost / lam
+    G = (sp.diags(np.exp(log_q)) @ P).tocsr()
+    z, log_top, k = np.ones(P.shape[0]), 0.0, 0
+    while k < steps:
+        y = G @ z
+        top = float(y.max())
+        if not top > 0:
+            raise ValueError("diag(q) P z is 0 everywhere: every state exits")
+        z, log_top, k = y / top, float(np.log(top)), k + 1
+        if _underflowed(P, z):
+            break
+    if k == steps:  # below float64's normal range with no successor above it: z = 0 (an exit's upstream)
+        z_out = np.where(z >= TINY, z, 0.0)
+        with np.errstate(divide="ignore"):
+            return AverageCost(np.log(z_out), z_out, log_top, lam, steps, "finite_horizon")
+    with np.errstate(divide="ignore"):  # the remaining steps in log space, where small entries keep precision
+        x = np.log(z)
+    for _ in range(k, steps):
+        y = log_q + log_matvec(P, x)
+        log_top = float(np.max(y))
+        x = y - log_top
+    return AverageCost(x, None, log_top, lam, steps, "finite_horizon")

@@ -9,6 +9,7 @@ from hlmdp.solvers import (
     ConvergenceWarning,
     average_cost,
     average_cost_residual,
+    finite_horizon,
     log_matvec,
 )
 
@@ -173,5 +174,54 @@ def test_desirability_of_an_average_cost_task_on_a_shadow_boundary_lmdp():
     # from the free states the controlled chain stays among them most of the time
     assert U[3, [3, 4]].sum() + U[4, [3, 4]].sum() > 1.0
     assert Desirability.solve(lm, lm.goal([3])).average_cost is None
+    short = Desirability.from_average_cost(lm, cost, lam=0.5, horizon=3)
+    fh = finite_horizon(sp.csr_matrix(P), cost, lam=0.5, steps=3)
+    np.testing.assert_allclose(short.interior_log_z, fh.log_z, atol=1e-12)
     with pytest.raises(ValueError, match="passive"):
         Desirability.from_average_cost(lm, cost, passive=sp.identity(3))
+
+
+@pytest.mark.parametrize("steps", [1, 4, 25])
+def test_finite_horizon_is_the_matrix_power_of_ones(steps):
+    P = random_chain(30, 4, 5, leak=0.2)
+    cost, lam = np.random.default_rng(4).random(30), 0.3
+    sol = finite_horizon(P, cost, lam=lam, steps=steps)
+    G = np.diag(np.exp(-cost / lam)) @ P.toarray()
+    z = np.linalg.matrix_power(G, steps) @ np.ones(30)
+    np.testing.assert_allclose(sol.log_z, np.log(z / z.max()), atol=1e-10)
+    prev = np.linalg.matrix_power(G, steps - 1) @ np.ones(30)
+    assert sol.log_eta == pytest.approx(np.log(z.max() / prev.max()))  # the growth of the last step
+    assert sol.iterations == steps and sol.method == "finite_horizon"
+
+
+def test_finite_horizon_tends_to_the_average_cost_solution():
+    P, cost, lam = random_chain(40, 5, 8), np.random.default_rng(9).random(40), 0.5
+    ref = average_cost(P, cost, lam=lam, tol=1e-13)
+    far = finite_horizon(P, cost, lam=lam, steps=400)
+    np.testing.assert_allclose(far.log_z, ref.log_z, atol=1e-8)
+    assert far.average_cost == pytest.approx(ref.average_cost, abs=1e-9)
+    near = finite_horizon(P, cost, lam=lam, steps=2)
+    assert np.abs(near.log_z - ref.log_z).max() > 1e-3  # a short horizon is another problem
+
+
+def test_finite_horizon_in_log_space_where_z_underflows():
+    n, lam = 300, 0.25  # the lazy chain of test_log_space_where_z_underflows
+    P = sp.diags([np.full(n - 1, 0.5)], [1], shape=(n, n)).tolil()
+    P.setdiag(0.5)
+    P[n - 1, n - 1] = 1.0
+    cost = np.ones(n)
+    cost[-1] = 0.0
+    sol = finite_horizon(P.tocsr(), cost, lam=lam, steps=250)  # switches to log space near step 178
+    assert sol.z is None and np.isfinite(sol.log_z).all() and sol.log_z.min() < -900
+    x = np.zeros(n)  # the same recursion wholly in log space
+    for _ in range(250):
+        x = -cost / lam + log_matvec(P.tocsr(), x)
+        x -= x.max()
+    np.testing.assert_allclose(sol.log_z, x, atol=1e-8)
+
+
+def test_finite_horizon_bad_steps():
+    P = random_chain(5, 2, 0)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="steps must be a positive int"):
+            finite_horizon(P, np.zeros(5), steps=bad)
