@@ -1,79 +1,122 @@
-"""The LMDP in control of momentum: dm_control's swing-ups on phase-space graphs, no local controller.
+"""The LMDP in control of momentum: dm_control tasks on phase-space graphs, no local controller.
 
 :class:`PhaseLMDPPolicy` acts on a phase-space cell graph (:class:`hlmdp.mujoco.grid.GridSettings` with
-``phase=True``: cells over ``(qpos, qvel)``, macro-steps that hold a sampled control without braking) with
-the *average-cost* task of the suite's own reward (Todorov 2009, :mod:`hlmdp.solvers.average_cost`; the thesis is
-first-exit throughout, this formulation is not in it):
+``phase=True``: cells over ``(qpos, qvel)``, macro-steps that hold a sampled control without braking)
+with the task of a *per-state cost*, the suite's own reward (the thesis is first-exit throughout; these
+formulations are Todorov's 2009 ones, :mod:`hlmdp.solvers.average_cost`):
 
-* the cell cost is ``1 - r``, ``r`` the suite's ``get_reward`` on the physics set to the cell's centre at
-  zero control (:meth:`hlmdp.envs.dm_control_env.DMControlEnv.rewards_at`), so no reward is re-written;
-* ``z`` is the principal eigenvector of ``diag(exp(-cost / lam)) P`` over the cells, ``P = counts /
-  samples`` (:meth:`hlmdp.desirability.Desirability.from_average_cost`), solved once per task;
-* every ``hold`` env steps, from the true moving state, the ``receding`` executor simulates the candidate
-  controls for one macro-step and applies the one whose landing has the highest ``log z`` interpolated
-  over the cell centres in phase space (:func:`hlmdp.mujoco.executors.choose_controls`). Swinging up and
-  balancing both come from ``z``.
+* the cell cost is ``1 - r``, ``r`` the suite's ``get_reward`` on a physics copy set to the cell's centre
+  at zero control (:class:`hlmdp.envs.dm_control_env.SuiteReward`), so no reward is re-written; where the
+  reward does not depend on the velocity (checked on random states) it is evaluated once per position;
+* ``z`` is the principal eigenvector of ``diag(exp(-cost / lam)) P`` over the cells (the average-cost
+  LMDP), or with ``horizon=H`` the finite-horizon desirability ``(diag(q) P)**H 1``; ``P = counts /
+  samples``. A fixed task (the swing-ups, point_mass) is solved once; a task whose target moves (reacher,
+  the target read from each observation) is solved again whenever the target changes;
+* every ``hold`` env steps, from the true moving state, the candidate controls (the ``{lo, mid, hi}**nu``
+  grid and ``n_candidates`` random ones, :func:`hlmdp.mujoco.executors.receding_candidates`) are simulated
+  one macro-step ahead, and the one whose landing ``x'`` has the highest ``log z(x')`` (interpolated over
+  the cell centres) plus, when the suite's reward depends on the control, ``(r(x', u) - r(x', 0)) / lam``
+  (the cell cost is the reward at zero control) is applied. Reaching, swinging up and staying all come
+  from ``z``.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
 
 import gymnasium as gym
 import numpy as np
 
 from hlmdp.desirability import Desirability
-from hlmdp.envs.dm_control_env import DMControlEnv
+from hlmdp.envs.dm_control_env import DMControlEnv, SuiteReward
 from hlmdp.mujoco.discretise import discretise
-from hlmdp.mujoco.executors import ExecutorOptions, choose_controls
+from hlmdp.mujoco.executors import receding_candidates
 from hlmdp.mujoco.graph import CellGraph
 from hlmdp.mujoco.simulator import Simulator
-from hlmdp.utils import as_generator
+from hlmdp.utils import as_generator, check_count
 
-__all__ = ["SWING_UPS", "PhaseLMDPPolicy"]
+__all__ = ["PHASE_TASKS", "PhaseLMDPPolicy", "PhaseTask"]
 
-# domain -> (scene, lam): lam, the KL weight, measured on dev episodes (pendulum: 0.1 swings up late or
-# never in some episodes, 0.3-1.0 alike; cartpole: 1.0 above 0.3)
-SWING_UPS: dict[str, tuple[str, float]] = {
-    "pendulum": ("dmc_pendulum", 0.3),
-    "cartpole": ("dmc_cartpole", 1.0),
-    "acrobot": ("dmc_acrobot", 1.0),
+PROBES = 16  # random states on which the reward's dependence on the velocity and the control is checked
+
+
+@dataclass(frozen=True)
+class PhaseTask:
+    """A dm_control domain's defaults on its phase-space graph.
+
+    Attributes:
+        scene: the phase-space scene (:mod:`hlmdp.mujoco.phase_scenes`).
+        lam: the KL weight ``lambda``.
+        horizon: None for the average-cost solution, else the finite horizon in macro-steps.
+    """
+
+    scene: str
+    lam: float
+    horizon: int | None = None
+
+
+# lam measured on dev episodes (pendulum: 0.1 swings up late or never in some episodes, 0.3-1.0 alike;
+# cartpole: 1.0 above 0.3); reacher's target moves every episode: a 50-macro-step horizon (250 env steps,
+# several times the longest reach) gives the average-cost policy's returns at a fiftieth of its iterations.
+PHASE_TASKS: dict[str, PhaseTask] = {
+    "pendulum": PhaseTask("dmc_pendulum", 0.3),
+    "cartpole": PhaseTask("dmc_cartpole", 1.0),
+    "acrobot": PhaseTask("dmc_acrobot", 1.0),
+    "reacher": PhaseTask("dmc_reacher_phase", 0.5, horizon=50),
+    "point_mass": PhaseTask("dmc_point_mass_phase", 0.5),
 }
 
 
 class PhaseLMDPPolicy:
-    """The average-cost LMDP on a phase-space graph, acting from ``[qpos, qvel]`` observations.
+    """The LMDP of a per-state cost on a phase-space graph, acting from ``[qpos, qvel(, target)]``.
 
     Args:
         graph: a phase-space :class:`~hlmdp.mujoco.graph.CellGraph` (``settings.phase``).
-        task: the average-cost :class:`~hlmdp.desirability.Desirability` on ``graph.lmdp``.
-        executor: the :class:`~hlmdp.mujoco.executors.ExecutorOptions` or an executor's name
-            (``"receding"`` by default; it decides every ``hold`` env steps and never brakes).
-        seed: the policy's random stream (the executor's random candidates).
+        env: the task's :class:`~hlmdp.envs.dm_control_env.DMControlEnv`, whose suite reward gives the
+            cell costs (:meth:`~hlmdp.envs.dm_control_env.DMControlEnv.suite_reward`, taken at the first
+            step of a task and again whenever the target in the observation moves).
+        lam: the KL weight.
+        horizon: None (the average-cost solution) or the finite horizon in macro-steps.
+        target_in_obs: the observation ends with the task's target (reacher): re-solve when it moves.
+        control_term: add the reward's control dependence at the landing (None: when the reward has one).
+        n_candidates: random candidate controls per decision beside the ``3**nu`` grid.
+        seed: the policy's random stream (the random candidates).
     """
 
     def __init__(
         self,
         graph: CellGraph,
-        task: Desirability,
+        env: DMControlEnv,
         *,
-        executor: str | ExecutorOptions = "receding",
+        lam: float,
+        horizon: int | None = None,
+        target_in_obs: bool = False,
+        control_term: bool | None = None,
+        n_candidates: int = 16,
         seed: int | np.random.Generator | None = None,
     ) -> None:
         if not isinstance(graph, CellGraph) or not graph.settings.phase:
             raise ValueError("PhaseLMDPPolicy needs a phase-space CellGraph (GridSettings(phase=True))")
-        if not isinstance(task, Desirability) or task.lmdp is not graph.lmdp:
-            raise ValueError("task must be a Desirability on graph.lmdp")
-        self.options = ExecutorOptions.of(executor)
-        if not self.options.rule.receding:
-            raise ValueError(
-                f"a phase-space graph is planned on from the moving state: use 'receding', got {self.options.executor!r}"
-            )
-        self.graph, self.task = graph, task
-        self.model = graph.model
-        self.nq = graph.settings.nq
-        self.hold = graph.settings.hold
+        if not isinstance(env, DMControlEnv):
+            raise TypeError(f"env must be the task's DMControlEnv, got {type(env).__name__}")
+        if not (isinstance(lam, int | float) and np.isfinite(lam) and lam > 0):
+            raise ValueError(f"lam must be a positive number, got {lam!r}")
+        self.graph, self.env, self.lam, self.horizon = graph, env, float(lam), horizon
+        self.model, self.nq, self.hold = graph.model, graph.settings.nq, graph.settings.hold
+        self.n_candidates = check_count("n_candidates", n_candidates, 1)
+        self.target_in_obs = bool(target_in_obs)
+        self.passive = (graph.counts / graph.settings.samples).tocsr()
+        self._control_term = control_term
         self.rng = as_generator(seed)
         self._sim: Simulator | None = None
-        self.decisions = 0
+        self._reward: SuiteReward | None = None
+        self._target: np.ndarray | None = None
+        self.task: Desirability | None = None
+        self._owned: gym.Env | None = None
+        self.decisions = self.solves = 0
+        if not self.target_in_obs:  # a fixed task: solved once, here
+            self.solve()
         self.new_episode()
 
     @classmethod
@@ -82,36 +125,81 @@ class PhaseLMDPPolicy:
         env: str | gym.Env,
         *,
         lam: float | None = None,
+        horizon: int | Literal["default"] | None = "default",
         seed: int | np.random.Generator | None = None,
         graph_overrides: dict | None = None,
-        executor: str | ExecutorOptions = "receding",
+        **options: bool | int | None,
     ) -> PhaseLMDPPolicy:
-        """The policy of a dm_control swing-up (``hlmdp/DMC-<domain>-swingup-v0`` or its env): the graph of
-        the suite's own model (scene :data:`SWING_UPS`), the average-cost task of its reward (``lam``:
-        default the domain's)."""
+        """The policy of a dm_control task (``hlmdp/DMC-<domain>-<task>-v0`` or its env, kept by the policy
+        for its reward): the graph of the suite's own model (scene :data:`PHASE_TASKS`), ``lam`` and
+        ``horizon`` the domain's unless given (``horizon=None``: the average-cost solution); ``options``:
+        ``control_term``, ``n_candidates``."""
         owned = isinstance(env, str)
         e = gym.make(env) if owned else env
         try:
-            u = e.unwrapped
-            if not isinstance(u, DMControlEnv) or u.domain not in SWING_UPS or u.obs_layout != "hlmdp":
-                raise ValueError(
-                    f"PhaseLMDPPolicy runs on dm_control's {', '.join(SWING_UPS)} with obs_layout='hlmdp'"
-                )
-            if abs(u.control_timestep - u.physics.model.opt.timestep) > 1e-12:
-                raise ValueError("the policy needs one physics step per env step")
-            scene, default_lam = SWING_UPS[u.domain]
-            graph = discretise(scene, **(graph_overrides or {}))
-            nq = graph.settings.nq
-            c = graph.centres
-            cost = 1.0 - u.rewards_at(c[:, :nq], c[:, nq:])
-            passive = (graph.counts / graph.settings.samples).tocsr()
-            lam = default_lam if lam is None else lam
-            task = Desirability.from_average_cost(graph.lmdp, cost, lam=lam, passive=passive)
-            return cls(graph, task, executor=executor, seed=seed)
-        finally:
+            u = _check_env(e.unwrapped, owned)
+            spec = PHASE_TASKS[u.domain]
+            graph = discretise(spec.scene, **(graph_overrides or {}))
+            policy = cls(
+                graph,
+                u,
+                lam=spec.lam if lam is None else lam,
+                horizon=spec.horizon if horizon == "default" else horizon,
+                target_in_obs=u.domain == "reacher",
+                seed=seed,
+                **options,
+            )
+        except BaseException:
             if owned:
                 e.close()
+            raise
+        policy._owned = e if owned else None
+        return policy
 
+    # ------------------------------------------------------------------------------------ the task
+    def solve(self) -> Desirability:
+        """The task of the env's current reward: cell costs from the suite, then ``z`` (see the module)."""
+        if self._reward is not None:
+            self._reward.close()
+        self._reward = self.env.suite_reward()
+        c, nq = self.graph.centres, self.nq
+        if self._velocity_free():  # one evaluation per position, broadcast over the velocity cells
+            pos, inv = np.unique(c[:, :nq], axis=0, return_inverse=True)
+            r = self._reward(pos)[inv.ravel()]
+        else:
+            r = self._reward(c[:, :nq], c[:, nq:])
+        if self._control_term is None:
+            self._control_term = self._control_dependent()
+        self.task = Desirability.from_average_cost(
+            self.graph.lmdp, 1.0 - r, lam=self.lam, passive=self.passive, horizon=self.horizon
+        )
+        self._field = self.graph.log_z_field(self.task.interior_log_z)
+        self.solves += 1
+        return self.task
+
+    def _probe_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        g = np.random.default_rng(0)  # fixed probes: the check is part of the policy, not of its stream
+        lo, hi = self.graph.grid.lo, self.graph.grid.hi
+        x = g.uniform(lo, hi, size=(PROBES, len(lo)))
+        cr = self.model.actuator_ctrlrange
+        return x[:, : self.nq], x[:, self.nq :], g.uniform(cr[:, 0], cr[:, 1], size=(PROBES, len(cr)))
+
+    def _velocity_free(self) -> bool:
+        """Whether the suite's reward ignores the velocity (at rest and moving alike on random states)."""
+        q, v, _ = self._probe_states()
+        return bool(np.array_equal(self._reward(q), self._reward(q, v)))
+
+    def _control_dependent(self) -> bool:
+        """Whether the suite's reward depends on the control (cartpole's and point_mass's do)."""
+        q, v, u = self._probe_states()
+        return not np.array_equal(self._reward(q, v), self._reward(q, v, u))
+
+    @property
+    def control_term(self) -> bool | None:
+        """Whether the landings are scored with the reward's control dependence (None before a solve)."""
+        return self._control_term
+
+    # ------------------------------------------------------------------------------------ acting
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self.rng = as_generator(seed)
@@ -123,25 +211,55 @@ class PhaseLMDPPolicy:
         self._ctrl = np.zeros(self.model.nu)
 
     def close(self) -> None:
-        if self._sim is not None:
-            self._sim.close()
-            self._sim = None
+        for part in (self._sim, self._reward, self._owned):
+            if part is not None:
+                part.close()
+        self._sim = self._reward = self._owned = None
 
     def lookahead_per_decision(self) -> int:
         """Physics steps simulated per decision: ``3**nu + n_candidates`` candidates, one macro-step each."""
-        return (3**self.model.nu + self.options.n_candidates) * self.hold
+        return (3**self.model.nu + self.n_candidates) * self.hold
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The control for this env step, ``(nu,)`` float32, from ``[qpos, qvel]``."""
+        """The control for this env step, ``(nu,)`` float32, from ``[qpos, qvel]`` (and the target)."""
         obs = np.asarray(obs, dtype=np.float64)
-        if obs.shape != (2 * self.nq,):
-            raise ValueError(f"observation must have shape ({2 * self.nq},) ([qpos, qvel]), got {obs.shape}")
+        n_obs = 2 * self.nq + (2 if self.target_in_obs else 0)
+        if obs.shape != (n_obs,):
+            raise ValueError(f"observation must have shape ({n_obs},), got {obs.shape}")
+        target = obs[2 * self.nq :]
+        if self.task is None or (self.target_in_obs and not np.array_equal(target, self._target)):
+            self._target = target.copy()
+            self.solve()
         if self._k % self.hold == 0:
-            if self._sim is None:
-                self._sim = Simulator(self.model, nthread=1)
-            state = self._sim.states_at(obs[None, : self.nq], obs[None, self.nq :])
-            ctrl, _ = choose_controls(self.graph, self.task, state, self.options, rng=self.rng, sim=self._sim)
-            self._ctrl = ctrl[0]
+            self._ctrl = self._decide(obs[: self.nq], obs[self.nq : 2 * self.nq])
             self.decisions += 1
         self._k = (self._k + 1) % self.hold
         return self._ctrl.astype(np.float32)
+
+    def _decide(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """The candidate with the best landing score (see the module)."""
+        if self._sim is None:
+            self._sim = Simulator(self.model, nthread=1)
+        ck = receding_candidates(self.model.actuator_ctrlrange, self.n_candidates, self.rng, 1)[0]
+        C, nq = len(ck), self.nq
+        state = self._sim.states_at(qpos[None], qvel[None])
+        fin = self._sim.macro(np.repeat(state, C, axis=0), ck, self.hold, 0)
+        land = fin[:, 1 : 1 + 2 * nq]  # [time, qpos, qvel, ...]
+        score = self.graph.interpolate(self._field, land)
+        if self._control_term:
+            r_u = self._reward(land[:, :nq], land[:, nq:], ck)
+            score = score + (r_u - self._reward(land[:, :nq], land[:, nq:])) / self.lam
+        return ck[int(np.argmax(score))]
+
+
+def _check_env(u: gym.Env, owned: bool) -> DMControlEnv:
+    """``u`` if the policy can run on it; ``ValueError`` naming what is wrong otherwise."""
+    if not isinstance(u, DMControlEnv) or u.domain not in PHASE_TASKS or u.obs_layout != "hlmdp":
+        raise ValueError(
+            f"PhaseLMDPPolicy runs on dm_control's {', '.join(PHASE_TASKS)} with obs_layout='hlmdp'"
+        )
+    if abs(u.control_timestep - u.physics.model.opt.timestep) > 1e-12:
+        raise ValueError("the policy needs one physics step per env step")
+    if owned and u.domain == "reacher":
+        raise ValueError("reacher's target moves every episode: pass the env you step, not its id")
+    return u

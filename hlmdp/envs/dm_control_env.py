@@ -42,7 +42,7 @@ from gymnasium import spaces
 
 from hlmdp.envs.registry import check_box_action
 
-__all__ = ["DMControlEnv"]
+__all__ = ["DMControlEnv", "SuiteReward"]
 
 _LAYOUTS = ("flat", "hlmdp")
 HLMDP_LAYOUT_DOMAINS = ("reacher", "point_mass", "pendulum", "cartpole", "acrobot")
@@ -129,26 +129,18 @@ class DMControlEnv(gym.Env):
         """``(E,)`` the suite's own ``get_reward`` at the states ``(qpos, qvel)`` ``(E, nq)``, ``(E, nv)`` with
         controls ``ctrl`` ``(E, nu)`` (default: at rest, zero control), this episode's task (its target).
 
-        Evaluated on a copy of the physics (``mj_forward`` at each state), so the episode is untouched.
+        Evaluated on a copy of the physics (``mj_forward`` at each state), so the episode is untouched;
+        :meth:`suite_reward` keeps one copy for many calls.
         """
-        phys = self.physics
-        m = phys.model
-        qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
-        E = len(qpos)
-        qvel = np.zeros((E, m.nv)) if qvel is None else np.atleast_2d(np.asarray(qvel, dtype=np.float64))
-        ctrl = np.zeros((E, m.nu)) if ctrl is None else np.atleast_2d(np.asarray(ctrl, dtype=np.float64))
-        for name, a, k in (("qpos", qpos, m.nq), ("qvel", qvel, m.nv), ("ctrl", ctrl, m.nu)):
-            if a.shape != (E, k) or not np.all(np.isfinite(a)):
-                raise ValueError(f"{name} must be finite with shape ({E}, {k}), got {a.shape}")
-        copy = phys.copy(share_model=True)
-        d = copy.data
-        out = np.empty(E)
-        for i in range(E):  # the suite's reward is a per-physics Python function: one state at a time
-            d.qpos[:], d.qvel[:], d.ctrl[:] = qpos[i], qvel[i], ctrl[i]
-            mujoco.mj_forward(m.ptr, d.ptr)
-            out[i] = float(self._env.task.get_reward(copy))
-        copy.free()
-        return out
+        reward = self.suite_reward()
+        try:
+            return reward(qpos, qvel, ctrl)
+        finally:
+            reward.close()
+
+    def suite_reward(self) -> SuiteReward:
+        """The suite's reward of this episode's task as a :class:`SuiteReward` (one physics copy, reused)."""
+        return SuiteReward(self.physics, self._env.task)
 
     def _obs(self, ts) -> np.ndarray:
         if self.obs_layout == "flat":
@@ -218,3 +210,44 @@ class DMControlEnv(gym.Env):
             self._env.physics.free()
             self._env = None
         self._closed = True
+
+
+class SuiteReward:
+    """A dm_control task's own ``get_reward`` at given states, on a private copy of the physics.
+
+    The copy is taken once (so it holds the task's target of that moment) and reused by every call; the
+    env's physics is never touched. Call :meth:`close` to free the copy.
+    """
+
+    def __init__(self, physics: Any, task: Any) -> None:
+        self._physics = physics.copy(share_model=True)
+        self._task = task
+        m = self._physics.model
+        self.nq, self.nv, self.nu = int(m.nq), int(m.nv), int(m.nu)
+
+    def __call__(
+        self, qpos: np.ndarray, qvel: np.ndarray | None = None, ctrl: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``(E,)`` rewards at ``qpos`` ``(E, nq)`` with ``qvel`` ``(E, nv)`` and ``ctrl`` ``(E, nu)`` (default 0)."""
+        if self._physics is None:
+            raise RuntimeError("SuiteReward is closed")
+        qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+        E = len(qpos)
+        qvel = np.zeros((E, self.nv)) if qvel is None else np.atleast_2d(np.asarray(qvel, dtype=np.float64))
+        ctrl = np.zeros((E, self.nu)) if ctrl is None else np.atleast_2d(np.asarray(ctrl, dtype=np.float64))
+        for name, a, k in (("qpos", qpos, self.nq), ("qvel", qvel, self.nv), ("ctrl", ctrl, self.nu)):
+            if a.shape != (E, k) or not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be finite with shape ({E}, {k}), got {a.shape}")
+        phys = self._physics
+        m, d = phys.model.ptr, phys.data.ptr
+        out = np.empty(E)
+        for i in range(E):  # the suite's reward is a per-physics Python function: one state at a time
+            d.qpos[:], d.qvel[:], d.ctrl[:] = qpos[i], qvel[i], ctrl[i]
+            mujoco.mj_forward(m, d)
+            out[i] = float(self._task.get_reward(phys))
+        return out
+
+    def close(self) -> None:
+        if self._physics is not None:
+            self._physics.free()
+            self._physics = None

@@ -148,20 +148,30 @@ class CellGraph:
         return Desirability.solve(self.lmdp, q_B, method=method)
 
     def interpolated_log_z(self, log_z: np.ndarray, qpos: np.ndarray) -> np.ndarray:
-        """``(E,)`` multilinear interpolation of ``log z`` over the cell centres at ``(E, nq)`` positions.
+        """``(E,)`` multilinear interpolation of ``log z`` over the cell centres at ``(E, d)`` points.
 
         ``log_z`` is ``(n,)`` or ``(n_states,)`` (the interior part is used). Wrapping dimensions wrap;
         beyond the outer centres the value is clamped to the edge cell; blocked cells and ``-inf``
         (unreachable) take the lowest finite ``log z``, so a landing next to a wall ranks low but stays
-        comparable.
+        comparable. (:meth:`log_z_field` and :meth:`interpolate`, for many calls on one ``log z``.)
         """
-        gr = self.grid
+        return self.interpolate(self.log_z_field(log_z), qpos)
+
+    def log_z_field(self, log_z: np.ndarray) -> np.ndarray:
+        """``(n_all,)`` ``log z`` on every grid cell, what :meth:`interpolate` reads: blocked cells and
+        ``-inf`` take the lowest finite value (0 if there is none)."""
         lz = np.asarray(log_z, dtype=np.float64)[: self.n]
         finite = np.isfinite(lz)
         floor = float(lz[finite].min()) if finite.any() else 0.0
-        full = np.full(gr.n_all, floor)
+        full = np.full(self.grid.n_all, floor)
         full[self.flat] = np.where(finite, lz, floor)
-        q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))[:, : gr.d]
+        return full
+
+    def interpolate(self, field: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``(E,)`` multilinear interpolation of a ``(n_all,)`` per-cell ``field`` over the cell centres at
+        ``(E, d)`` points (in cell coordinates, so a warped grid interpolates in its own coordinates)."""
+        gr = self.grid
+        q = np.atleast_2d(np.asarray(x, dtype=np.float64))[:, : gr.d]
         y = gr.coord(q) - 0.5  # cell centres are at cell coordinates i + 0.5
         i0 = np.floor(y).astype(np.int64)
         f = y - i0
@@ -170,7 +180,7 @@ class CellGraph:
             bit = (corner >> np.arange(gr.d)) & 1
             idx = i0 + bit
             idx = np.where(gr.wrap, np.mod(idx, gr.cells), np.clip(idx, 0, gr.cells - 1))
-            out += np.prod(np.where(bit, f, 1.0 - f), axis=1) * full[gr.flat(idx)]
+            out += np.prod(np.where(bit, f, 1.0 - f), axis=1) * field[gr.flat(idx)]
         return out
 
     def predicted_steps(

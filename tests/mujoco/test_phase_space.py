@@ -134,5 +134,7 @@ def test_phase_policy_on_dm_control_pendulum():
     assert res["returns"].mean() > rand["returns"].mean() + 30  # it swings up within 6 s; random does not
     assert pol.decisions == 2 * -(-400 // 3)
     with pytest.raises(ValueError, match="obs_layout='hlmdp'"):
+        PhaseLMDPPolicy.for_env("hlmdp/FourRooms-v0")
+    with pytest.raises(ValueError, match="pass the env you step"):
         PhaseLMDPPolicy.for_env("hlmdp/DMC-reacher-easy-v0")
     env.close()
