@@ -84,7 +84,9 @@ class GridSettings:
             raise ValueError(f"cost must be >= 0 (r_I = -cost <= 0), got {self.cost}")
         for name, value in (("cells", cells), ("lo", lo), ("hi", hi), ("wrap", wrap)):
             self._set(name, value)
-        smallest = Grid(self).smallest_width()
+        # a uniform grid's narrowest cell by arithmetic: a policy build constructs one Grid, not two
+        widths = (np.array(hi, dtype=np.float64) - np.array(lo, dtype=np.float64)) / np.array(cells)
+        smallest = float(widths.min()) if self.warp is None else Grid(self).smallest_width()
         if not 0 <= self.margin < smallest / 2:
             raise ValueError(
                 f"margin must be in [0, half the smallest cell = {smallest / 2:.4g}), got {self.margin}"
