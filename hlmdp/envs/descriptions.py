@@ -9,11 +9,16 @@ builds itself from the description alone and never reads another package's inter
   the scene whose cell graph describes the physics, whether env steps are its macro-steps, the goal (a
   fixed region, or a target of the given radius read from each observation), the local controller of the
   arm and the executor and local hand-off the env's protocol calls for by default.
+* :class:`PhaseTask` (:class:`hlmdp.envs.dm_control_env.DMControlEnv`: the swing-ups, and reacher and
+  point_mass on phase space): a per-state reward with no terminal goal, on a phase-space scene, with the
+  reward itself (a :class:`StateReward` at given states) so that no reward is re-written by hand.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -21,7 +26,7 @@ from hlmdp.lmdp import LMDP
 from hlmdp.mdp import ActionMDP
 from hlmdp.mujoco.scenes import Region
 
-__all__ = ["GridTask", "MuJoCoTask"]
+__all__ = ["GridTask", "MuJoCoTask", "PhaseTask", "StateReward"]
 
 
 @dataclass(frozen=True)
@@ -69,3 +74,40 @@ class MuJoCoTask:
             raise ValueError(
                 "a MuJoCo task has either a fixed region or a target radius, not both or neither"
             )
+
+
+class StateReward(Protocol):
+    """The task's own reward at given states: ``(E,)`` rewards of ``qpos`` ``(E, nq)``, ``qvel`` ``(E, nv)``
+    and ``ctrl`` ``(E, nu)`` (None: at rest, zero control); :meth:`close` frees what it holds."""
+
+    def __call__(
+        self, qpos: np.ndarray, qvel: np.ndarray | None = None, ctrl: np.ndarray | None = None
+    ) -> np.ndarray: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class PhaseTask:
+    """The task of a per-state reward on a phase-space scene, as an average-cost LMDP controller needs it.
+
+    Attributes:
+        scene: the registered phase-space scene (``GridSettings.phase``) whose graph describes the physics.
+        reward: returns the env's reward of its current task (a fresh :class:`StateReward`; a task whose
+            target moves is asked again when the target in the observation changes).
+        lam: the KL weight ``lambda`` of the domain.
+        horizon: None for the average-cost solution, else a finite horizon in macro-steps.
+        target_in_obs: the observation ends with the task's target (its (x, y)), which moves per episode.
+    """
+
+    scene: str
+    reward: Callable[[], StateReward]
+    lam: float
+    horizon: int | None = None
+    target_in_obs: bool = False
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.lam, int | float) and np.isfinite(self.lam) and self.lam > 0):
+            raise ValueError(f"lam must be a positive number, got {self.lam!r}")
+        if self.horizon is not None and not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise ValueError(f"horizon must be None or an int >= 1, got {self.horizon!r}")

@@ -45,7 +45,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from hlmdp.envs.descriptions import MuJoCoTask
+from hlmdp.envs.descriptions import MuJoCoTask, PhaseTask
 from hlmdp.envs.registry import check_box_action
 from hlmdp.mujoco.scenes import DiscRegion
 
@@ -59,6 +59,17 @@ __all__ = ["DMControlEnv", "SuiteReward"]
 _LAYOUTS = ("flat", "hlmdp")
 HLMDP_LAYOUT_DOMAINS = ("reacher", "point_mass", "pendulum", "cartpole", "acrobot")
 _DESCRIBED = {"reacher": "dmc_reacher", "point_mass": "dmc_point_mass"}  # domain -> scene of its graph
+# domain -> (phase-space scene, lam, horizon). lam measured on dev episodes (pendulum: 0.1 swings up late or
+# never in some episodes, 0.3-1.0 alike; cartpole: 1.0 above 0.3); reacher's target moves every episode: a
+# 50-macro-step horizon (250 env steps, several times the longest reach) gives the average-cost policy's
+# returns at a fiftieth of its iterations.
+_PHASE = {
+    "pendulum": ("dmc_pendulum", 0.3, None),
+    "cartpole": ("dmc_cartpole", 1.0, None),
+    "acrobot": ("dmc_acrobot", 1.0, None),
+    "reacher": ("dmc_reacher_phase", 0.5, 50),
+    "point_mass": ("dmc_point_mass_phase", 0.5, None),
+}
 
 
 class DMControlEnv(gym.Env):
@@ -160,13 +171,16 @@ class DMControlEnv(gym.Env):
         """The suite's reward of this episode's task as a :class:`SuiteReward` (one physics copy, reused)."""
         return SuiteReward(self.physics, self._env.task)
 
-    def task_description(self) -> MuJoCoTask:
-        """The task for an LMDP controller of the suite's model (scenes ``dmc_reacher``, ``dmc_point_mass``).
+    def task_description(self) -> MuJoCoTask | PhaseTask:
+        """The task for an LMDP controller of the suite's model: reacher and point_mass on their rest-state
+        scenes (``dmc_reacher``, ``dmc_point_mass``), the swing-ups as :meth:`phase_task_description`.
 
         Raises:
             ValueError: a domain other than reacher or point_mass, the ``"flat"`` layout, or several physics
                 steps per env step (the controller acts from each physics step's observation).
         """
+        if self.domain in _PHASE and self.domain not in _DESCRIBED:
+            return self.phase_task_description()
         if self.domain not in _DESCRIBED or self.obs_layout != "hlmdp":
             raise ValueError(
                 "the MuJoCo LMDP policy runs on dm_control's reacher and point_mass with obs_layout='hlmdp' "
@@ -182,6 +196,25 @@ class DMControlEnv(gym.Env):
             (float(xy[0]), float(xy[1])), self.reward_bound, label=f"{self.domain}-{self.task} target"
         )
         return MuJoCoTask(_DESCRIBED["point_mass"], region=disc, **kw)
+
+    def phase_task_description(self) -> PhaseTask:
+        """The task of the suite's own reward on the domain's phase-space scene (any of :data:`_PHASE`'s
+        domains): the average-cost LMDP of cell cost ``1 - r`` (reacher: a finite horizon, its target read
+        from each observation).
+
+        Raises:
+            ValueError: another domain, the ``"flat"`` layout, or several physics steps per env step.
+        """
+        if self.domain not in _PHASE or self.obs_layout != "hlmdp":
+            raise ValueError(
+                f"the phase-space LMDP policy runs on dm_control's {', '.join(_PHASE)} with "
+                f"obs_layout='hlmdp' only (got {self.domain}, obs_layout={self.obs_layout!r})"
+            )
+        if abs(self.control_timestep - self.model.opt.timestep) > 1e-12:
+            raise ValueError("the policy needs one physics step per env step")
+        scene, lam, horizon = _PHASE[self.domain]
+        target = self.domain == "reacher"
+        return PhaseTask(scene, self.suite_reward, lam, horizon=horizon, target_in_obs=target)
 
     def set_task(self, options: dict) -> None:
         """dm_control's task is its own: ``ValueError`` for any task option."""

@@ -12,7 +12,7 @@ A landing beyond a velocity bound is clipped to the edge cell. Where the task ne
 are warped about the task's focus (:attr:`hlmdp.mujoco.grid.GridSettings.warp`): the upright balance of a
 swing-up, the fixed target of point_mass. Each comment gives the physics steps the graph samples
 (``cells * samples * hold``). The graphs carry no task: the cost of a cell is the suite's reward there,
-evaluated by the policy (:mod:`hlmdp.phase_policy`).
+evaluated by the policy (:mod:`hlmdp.policies.phase`).
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ Every policy is a :class:`Policy` (:mod:`hlmdp.policies.base`):
 * :class:`MuJoCoLMDPPolicy`: the LMDP controller of a MuJoCo scene (hlmdp's MuJoCo envs and dm_control's
   reacher and point_mass), an executor of the cell graph acting from the observation
   (:mod:`hlmdp.policies.mujoco`).
+* :class:`PhaseLMDPPolicy`: the average-cost LMDP of a dm_control task's own reward on a phase-space graph
+  (the swing-ups; reacher and point_mass without a local controller), :mod:`hlmdp.policies.phase`.
 
 :func:`lmdp_policy` builds the LMDP controller of any registered env from the env's task description.
 """
@@ -19,9 +21,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from hlmdp.envs.descriptions import GridTask, MuJoCoTask
+from hlmdp.envs.descriptions import GridTask, MuJoCoTask, PhaseTask
 from hlmdp.policies.base import Action, BatchPolicy, Observation, Policy, RandomPolicy, as_policy
 from hlmdp.policies.mujoco import MuJoCoLMDPPolicy
+from hlmdp.policies.phase import PhaseLMDPPolicy
 from hlmdp.policies.tabular import LMDPPolicy, QLearningPolicy
 
 __all__ = [
@@ -30,6 +33,7 @@ __all__ = [
     "LMDPPolicy",
     "MuJoCoLMDPPolicy",
     "Observation",
+    "PhaseLMDPPolicy",
     "Policy",
     "QLearningPolicy",
     "RandomPolicy",
@@ -46,13 +50,16 @@ def lmdp_policy(
     options: dict | None = None,
     seed: int | np.random.Generator | None = None,
     **settings: object,
-) -> LMDPPolicy | MuJoCoLMDPPolicy:
+) -> LMDPPolicy | MuJoCoLMDPPolicy | PhaseLMDPPolicy:
     """The LMDP controller of a registered env (an id or an env instance), chosen by its task description.
 
     A grid env (:class:`~hlmdp.envs.descriptions.GridTask`) gets an :class:`LMDPPolicy`
     (:meth:`LMDPPolicy.for_env`; settings ``model``, ``temperature``); a MuJoCo env or a dm_control task
     (:class:`~hlmdp.envs.descriptions.MuJoCoTask`) a :class:`MuJoCoLMDPPolicy`
-    (:meth:`MuJoCoLMDPPolicy.for_env`; settings ``executor``, ``radius``, ``graph_overrides``, ``local``).
+    (:meth:`MuJoCoLMDPPolicy.for_env`; settings ``executor``, ``radius``, ``graph_overrides``, ``local``);
+    a phase-space task (:class:`~hlmdp.envs.descriptions.PhaseTask`: the swing-ups) a
+    :class:`PhaseLMDPPolicy` (:meth:`PhaseLMDPPolicy.for_env`; settings ``lam``, ``horizon``,
+    ``graph_overrides``, ``control_term``, ``n_candidates``).
 
     Args:
         env: an id such as ``"hlmdp/FourRooms-v0"`` or ``"hlmdp/DMC-reacher-easy-v0"``, or an env.
@@ -73,6 +80,10 @@ def lmdp_policy(
             if other:
                 raise ValueError(f"options {other} apply to the MuJoCo envs only")
             return LMDPPolicy.for_env(e, options=options, seed=seed, **settings)
+        if isinstance(task, PhaseTask):
+            if options:
+                raise ValueError("dm_control tasks take no options: the suite draws the target")
+            return PhaseLMDPPolicy.for_env(env, seed=seed, **settings)
         if not isinstance(task, MuJoCoTask):
             raise ValueError(f"lmdp_policy does not know the task of {type(e.unwrapped).__name__}")
         model, temperature = settings.pop("model", "thesis"), settings.pop("temperature", None)

@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from hlmdp.desirability import Desirability
-from hlmdp.envs.descriptions import MuJoCoTask
+from hlmdp.envs.descriptions import MuJoCoTask, PhaseTask
 from hlmdp.mujoco.control import PD_GAINS, JacobianPD
 from hlmdp.mujoco.discretise import discretise
 from hlmdp.mujoco.executors import PLANNING_EXECUTORS, ExecutorOptions, choose_controls, get_executor
@@ -22,6 +22,7 @@ from hlmdp.mujoco.graph import CellGraph
 from hlmdp.mujoco.scenes import Region, TargetRegion
 from hlmdp.mujoco.simulator import Simulator
 from hlmdp.policies.base import Observation, Policy
+from hlmdp.policies.phase import PhaseLMDPPolicy
 from hlmdp.utils import as_generator
 
 __all__ = ["MuJoCoLMDPPolicy", "describe"]
@@ -147,10 +148,14 @@ class MuJoCoLMDPPolicy(Policy):
         radius: float | None = None,
         graph_overrides: dict | None = None,
         local: bool | None = None,
-    ) -> MuJoCoLMDPPolicy:
+    ) -> MuJoCoLMDPPolicy | PhaseLMDPPolicy:
         """The policy for a :class:`~hlmdp.envs.mujoco_env.MuJoCoEnv` or a dm_control task (an id or env).
 
-        Built from the env's task description (:func:`describe`); see :meth:`for_task` for the settings.
+        Built from the env's task description (:func:`describe`); see :meth:`for_task` for the settings. A
+        task described as a :class:`~hlmdp.envs.descriptions.PhaseTask` (dm_control's swing-ups, where
+        momentum matters and no rest-state graph applies) gets its
+        :class:`~hlmdp.policies.phase.PhaseLMDPPolicy` (:meth:`PhaseLMDPPolicy.for_env
+        <hlmdp.policies.phase.PhaseLMDPPolicy.for_env>`; ``graph_overrides`` only).
 
         Args:
             env: an id (``"hlmdp/PointMassFourRoomsMacro-v0"``, ``"hlmdp/DMC-reacher-easy-v0"``) or env.
@@ -161,6 +166,12 @@ class MuJoCoLMDPPolicy(Policy):
         owned = isinstance(env, str)
         e = gym.make(env) if owned else env
         try:
+            if not options and isinstance(_description(e), PhaseTask):  # the swing-ups: momentum, no rest
+                if executor is not None or radius is not None or local:
+                    raise ValueError(
+                        f"{e.unwrapped.domain}'s phase-space policy takes no executor, radius or local"
+                    )
+                return PhaseLMDPPolicy.for_env(env, seed=seed, graph_overrides=graph_overrides)
             task = describe(e, options)
             return cls.for_task(
                 task,
@@ -329,17 +340,23 @@ class MuJoCoLMDPPolicy(Policy):
         return ctrl[0]
 
 
+def _description(env: gym.Env) -> object:
+    """``env.unwrapped.task_description()``; ``ValueError`` for an env that has none."""
+    try:
+        describe_task = env.unwrapped.task_description
+    except AttributeError:
+        raise ValueError(f"not an hlmdp MuJoCo env: {type(env.unwrapped).__name__}") from None
+    return describe_task()
+
+
 def describe(env: gym.Env, options: dict | None = None) -> MuJoCoTask:
     """The task description of a MuJoCo env (an env or a wrapper of one), after setting the task ``options``
     on it (``set_task``: the task only, the env is not reset)."""
     task_env = env.unwrapped
-    try:
-        describe_task = task_env.task_description
-    except AttributeError:
-        raise ValueError(f"not an hlmdp MuJoCo env: {type(task_env).__name__}") from None
     if options:
+        _description(env)  # an env without a description fails here, before its task is set
         task_env.set_task(dict(options))
-    task = describe_task()
+    task = _description(env)
     if not isinstance(task, MuJoCoTask):
         raise ValueError(f"not a MuJoCo env: {type(task_env).__name__}")
     return task

@@ -113,7 +113,7 @@ def test_phase_policy_on_dm_control_pendulum():
     import gymnasium as gym
 
     from hlmdp.baselines import episode_returns
-    from hlmdp.phase_policy import PhaseLMDPPolicy
+    from hlmdp.policies import PhaseLMDPPolicy, RandomPolicy
 
     env = gym.make("hlmdp/DMC-pendulum-swingup-v0", terminate_on_success=False)
     u = env.unwrapped
@@ -128,13 +128,45 @@ def test_phase_policy_on_dm_control_pendulum():
     pol = PhaseLMDPPolicy.for_env(env, seed=0, graph_overrides=overrides)
     assert pol.graph.settings.phase and pol.task.average_cost is not None
     res = episode_returns(env, pol, [5, 6], max_steps=400)
-    rand = episode_returns(
-        env, type("R", (), {"act": lambda self, o: env.action_space.sample()})(), [5, 6], max_steps=400
-    )
+    rand = episode_returns(env, RandomPolicy(env.action_space), [5, 6], max_steps=400)
     assert res["returns"].mean() > rand["returns"].mean() + 30  # it swings up within 6 s; random does not
     assert pol.decisions == 2 * -(-400 // 3)
     with pytest.raises(ValueError, match="obs_layout='hlmdp'"):
         PhaseLMDPPolicy.for_env("hlmdp/FourRooms-v0")
     with pytest.raises(ValueError, match="pass the env you step"):
         PhaseLMDPPolicy.for_env("hlmdp/DMC-reacher-easy-v0")
+    env.close()
+
+
+def test_swing_up_ids_get_their_phase_policy(monkeypatch, tmp_path):
+    """A swing-up's task description is a PhaseTask of the suite's reward; the one policy entry points
+    (lmdp_policy, MuJoCoLMDPPolicy.for_env) hand it the phase-space policy, an owned env kept for its reward."""
+    import gymnasium as gym
+
+    from hlmdp.envs.descriptions import PhaseTask
+    from hlmdp.policies import MuJoCoLMDPPolicy, PhaseLMDPPolicy, Policy, lmdp_policy
+
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path))
+    env = gym.make("hlmdp/DMC-pendulum-swingup-v0")
+    task = env.unwrapped.task_description()
+    assert isinstance(task, PhaseTask) and task.scene == "dmc_pendulum" and not task.target_in_obs
+    reward = task.reward()
+    np.testing.assert_array_equal(reward(np.array([[0.0], [np.pi]])), [1.0, 0.0])
+    reward.close()
+    reacher = gym.make("hlmdp/DMC-reacher-easy-v0").unwrapped
+    assert reacher.phase_task_description().target_in_obs  # reacher: phase space on request only
+    assert not isinstance(reacher.task_description(), PhaseTask)
+    reacher.close()
+    tiny = {"cells": (12, 10), "samples": 2}
+    for build in (lmdp_policy, MuJoCoLMDPPolicy.for_env):
+        pol = build("hlmdp/DMC-pendulum-swingup-v0", seed=0, graph_overrides=tiny)
+        assert isinstance(pol, PhaseLMDPPolicy) and isinstance(pol, Policy)
+        assert pol.graph.settings.cells == (12, 10) and pol.lam == task.lam
+        obs, _ = env.reset(seed=1)
+        assert pol.act(obs).shape == (1,)
+        pol.close()
+    with pytest.raises(ValueError, match="takes no executor"):
+        MuJoCoLMDPPolicy.for_env("hlmdp/DMC-pendulum-swingup-v0", executor="greedy")
+    with pytest.raises(ValueError, match="lam must be a positive number"):
+        PhaseLMDPPolicy.for_env(env, lam=0.0, graph_overrides=tiny)
     env.close()

@@ -6,7 +6,8 @@ with the task of a *per-state cost*, the suite's own reward (the thesis is first
 formulations are Todorov's 2009 ones, :mod:`hlmdp.solvers.average_cost`):
 
 * the cell cost is ``1 - r``, ``r`` the suite's ``get_reward`` on a physics copy set to the cell's centre
-  at zero control (:class:`hlmdp.envs.dm_control_env.SuiteReward`), so no reward is re-written; where the
+  at zero control (the env's task description, :class:`hlmdp.envs.descriptions.PhaseTask`, hands the
+  policy its reward, :class:`hlmdp.envs.dm_control_env.SuiteReward`), so no reward is re-written; where the
   reward does not depend on the velocity (checked on random states) it is evaluated once per position;
 * ``z`` is the principal eigenvector of ``diag(exp(-cost / lam)) P`` over the cells (the average-cost
   LMDP), or with ``horizon=H`` the finite-horizon desirability ``(diag(q) P)**H 1``; ``P = counts /
@@ -22,63 +23,34 @@ formulations are Todorov's 2009 ones, :mod:`hlmdp.solvers.average_cost`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
 from typing import Literal
 
 import gymnasium as gym
 import numpy as np
 
 from hlmdp.desirability import Desirability
-from hlmdp.envs.dm_control_env import DMControlEnv, SuiteReward
+from hlmdp.envs.descriptions import PhaseTask, StateReward
 from hlmdp.mujoco.discretise import discretise
 from hlmdp.mujoco.executors import receding_candidates
 from hlmdp.mujoco.graph import CellGraph
 from hlmdp.mujoco.simulator import Simulator
+from hlmdp.policies.base import Observation, Policy
 from hlmdp.utils import as_generator, check_count
 
-__all__ = ["PHASE_TASKS", "PhaseLMDPPolicy", "PhaseTask"]
+__all__ = ["PhaseLMDPPolicy", "describe_phase"]
 
 PROBES = 16  # random states on which the reward's dependence on the velocity and the control is checked
 
 
-@dataclass(frozen=True)
-class PhaseTask:
-    """A dm_control domain's defaults on its phase-space graph.
-
-    Attributes:
-        scene: the phase-space scene (:mod:`hlmdp.mujoco.phase_scenes`).
-        lam: the KL weight ``lambda``.
-        horizon: None for the average-cost solution, else the finite horizon in macro-steps.
-    """
-
-    scene: str
-    lam: float
-    horizon: int | None = None
-
-
-# lam measured on dev episodes (pendulum: 0.1 swings up late or never in some episodes, 0.3-1.0 alike;
-# cartpole: 1.0 above 0.3); reacher's target moves every episode: a 50-macro-step horizon (250 env steps,
-# several times the longest reach) gives the average-cost policy's returns at a fiftieth of its iterations.
-PHASE_TASKS: dict[str, PhaseTask] = {
-    "pendulum": PhaseTask("dmc_pendulum", 0.3),
-    "cartpole": PhaseTask("dmc_cartpole", 1.0),
-    "acrobot": PhaseTask("dmc_acrobot", 1.0),
-    "reacher": PhaseTask("dmc_reacher_phase", 0.5, horizon=50),
-    "point_mass": PhaseTask("dmc_point_mass_phase", 0.5),
-}
-
-
-class PhaseLMDPPolicy:
+class PhaseLMDPPolicy(Policy):
     """The LMDP of a per-state cost on a phase-space graph, acting from ``[qpos, qvel(, target)]``.
 
     Args:
         graph: a phase-space :class:`~hlmdp.mujoco.graph.CellGraph` (``settings.phase``).
-        env: the task's :class:`~hlmdp.envs.dm_control_env.DMControlEnv`, whose suite reward gives the
-            cell costs (:meth:`~hlmdp.envs.dm_control_env.DMControlEnv.suite_reward`, taken at the first
-            step of a task and again whenever the target in the observation moves).
-        lam: the KL weight.
-        horizon: None (the average-cost solution) or the finite horizon in macro-steps.
-        target_in_obs: the observation ends with the task's target (reacher): re-solve when it moves.
+        task: the env's :class:`~hlmdp.envs.descriptions.PhaseTask`: its reward gives the cell costs
+            (taken at the first step of a task and again whenever the target in the observation moves),
+            its ``lam`` and ``horizon`` the solve.
         control_term: add the reward's control dependence at the landing (None: when the reward has one).
         n_candidates: random candidate controls per decision beside the ``3**nu`` grid.
         seed: the policy's random stream (the random candidates).
@@ -87,30 +59,28 @@ class PhaseLMDPPolicy:
     def __init__(
         self,
         graph: CellGraph,
-        env: DMControlEnv,
+        task: PhaseTask,
         *,
-        lam: float,
-        horizon: int | None = None,
-        target_in_obs: bool = False,
         control_term: bool | None = None,
         n_candidates: int = 16,
         seed: int | np.random.Generator | None = None,
     ) -> None:
         if not isinstance(graph, CellGraph) or not graph.settings.phase:
             raise ValueError("PhaseLMDPPolicy needs a phase-space CellGraph (GridSettings(phase=True))")
-        if not isinstance(env, DMControlEnv):
-            raise TypeError(f"env must be the task's DMControlEnv, got {type(env).__name__}")
-        if not (isinstance(lam, int | float) and np.isfinite(lam) and lam > 0):
-            raise ValueError(f"lam must be a positive number, got {lam!r}")
-        self.graph, self.env, self.lam, self.horizon = graph, env, float(lam), horizon
+        if not isinstance(task, PhaseTask):
+            raise TypeError(f"task must be a PhaseTask, got {type(task).__name__}")
+        if control_term is not None and not isinstance(control_term, bool | np.bool_):
+            raise TypeError(f"control_term must be None or a bool, got {control_term!r}")
+        self.graph, self.description = graph, task
+        self.lam, self.horizon, self.target_in_obs = float(task.lam), task.horizon, task.target_in_obs
         self.model, self.nq, self.hold = graph.model, graph.settings.nq, graph.settings.hold
+        self.n_obs = 2 * self.nq + (2 if self.target_in_obs else 0)
         self.n_candidates = check_count("n_candidates", n_candidates, 1)
-        self.target_in_obs = bool(target_in_obs)
         self.passive = (graph.counts / graph.settings.samples).tocsr()
-        self._control_term = control_term
+        self._control_term = None if control_term is None else bool(control_term)
         self.rng = as_generator(seed)
         self._sim: Simulator | None = None
-        self._reward: SuiteReward | None = None
+        self._reward: StateReward | None = None
         self._target: np.ndarray | None = None
         self.task: Desirability | None = None
         self._owned: gym.Env | None = None
@@ -128,27 +98,26 @@ class PhaseLMDPPolicy:
         horizon: int | Literal["default"] | None = "default",
         seed: int | np.random.Generator | None = None,
         graph_overrides: dict | None = None,
-        **options: bool | int | None,
+        control_term: bool | None = None,
+        n_candidates: int = 16,
     ) -> PhaseLMDPPolicy:
-        """The policy of a dm_control task (``hlmdp/DMC-<domain>-<task>-v0`` or its env, kept by the policy
-        for its reward): the graph of the suite's own model (scene :data:`PHASE_TASKS`), ``lam`` and
-        ``horizon`` the domain's unless given (``horizon=None``: the average-cost solution); ``options``:
-        ``control_term``, ``n_candidates``."""
+        """The policy of a dm_control task (``hlmdp/DMC-<domain>-<task>-v0`` or its env) from the env's
+        :meth:`~hlmdp.envs.dm_control_env.DMControlEnv.phase_task_description`: the graph of the suite's
+        own model, ``lam`` and ``horizon`` the task's unless given (``horizon=None``: the average-cost
+        solution). An env made from an id is kept (its reward) and closed by :meth:`close`; a task whose
+        target moves (reacher) needs the env you step."""
         owned = isinstance(env, str)
         e = gym.make(env) if owned else env
         try:
-            u = _check_env(e.unwrapped, owned)
-            spec = PHASE_TASKS[u.domain]
-            graph = discretise(spec.scene, **(graph_overrides or {}))
-            policy = cls(
-                graph,
-                u,
-                lam=spec.lam if lam is None else lam,
-                horizon=spec.horizon if horizon == "default" else horizon,
-                target_in_obs=u.domain == "reacher",
-                seed=seed,
-                **options,
-            )
+            task = describe_phase(e)
+            if owned and task.target_in_obs:
+                raise ValueError("the task's target moves every episode: pass the env you step, not its id")
+            changes = {} if lam is None else {"lam": lam}
+            if horizon != "default":
+                changes["horizon"] = horizon
+            task = dataclasses.replace(task, **changes)
+            graph = discretise(task.scene, **(graph_overrides or {}))
+            policy = cls(graph, task, control_term=control_term, n_candidates=n_candidates, seed=seed)
         except BaseException:
             if owned:
                 e.close()
@@ -161,7 +130,7 @@ class PhaseLMDPPolicy:
         """The task of the env's current reward: cell costs from the suite, then ``z`` (see the module)."""
         if self._reward is not None:
             self._reward.close()
-        self._reward = self.env.suite_reward()
+        self._reward = self.description.reward()
         c, nq = self.graph.centres, self.nq
         if self._velocity_free():  # one evaluation per position, broadcast over the velocity cells
             pos, inv = np.unique(c[:, :nq], axis=0, return_inverse=True)
@@ -201,6 +170,7 @@ class PhaseLMDPPolicy:
 
     # ------------------------------------------------------------------------------------ acting
     def reset(self, seed: int | None = None) -> None:
+        """Re-seed the random candidates (None: keep the stream) and restart the decision schedule."""
         if seed is not None:
             self.rng = as_generator(seed)
         self.new_episode()
@@ -220,12 +190,11 @@ class PhaseLMDPPolicy:
         """Physics steps simulated per decision: ``3**nu + n_candidates`` candidates, one macro-step each."""
         return (3**self.model.nu + self.n_candidates) * self.hold
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
+    def act(self, obs: Observation) -> np.ndarray:
         """The control for this env step, ``(nu,)`` float32, from ``[qpos, qvel]`` (and the target)."""
         obs = np.asarray(obs, dtype=np.float64)
-        n_obs = 2 * self.nq + (2 if self.target_in_obs else 0)
-        if obs.shape != (n_obs,):
-            raise ValueError(f"observation must have shape ({n_obs},), got {obs.shape}")
+        if obs.shape != (self.n_obs,):
+            raise ValueError(f"observation must have shape ({self.n_obs},), got {obs.shape}")
         target = obs[2 * self.nq :]
         if self.task is None or (self.target_in_obs and not np.array_equal(target, self._target)):
             self._target = target.copy()
@@ -252,14 +221,13 @@ class PhaseLMDPPolicy:
         return ck[int(np.argmax(score))]
 
 
-def _check_env(u: gym.Env, owned: bool) -> DMControlEnv:
-    """``u`` if the policy can run on it; ``ValueError`` naming what is wrong otherwise."""
-    if not isinstance(u, DMControlEnv) or u.domain not in PHASE_TASKS or u.obs_layout != "hlmdp":
+def describe_phase(env: gym.Env) -> PhaseTask:
+    """The phase-space task description of a dm_control env (an env or a wrapper of one)."""
+    u = env.unwrapped
+    try:
+        describe_task = u.phase_task_description
+    except AttributeError:
         raise ValueError(
-            f"PhaseLMDPPolicy runs on dm_control's {', '.join(PHASE_TASKS)} with obs_layout='hlmdp'"
-        )
-    if abs(u.control_timestep - u.physics.model.opt.timestep) > 1e-12:
-        raise ValueError("the policy needs one physics step per env step")
-    if owned and u.domain == "reacher":
-        raise ValueError("reacher's target moves every episode: pass the env you step, not its id")
-    return u
+            f"PhaseLMDPPolicy runs on dm_control's envs (obs_layout='hlmdp'), not {type(u).__name__}"
+        ) from None
+    return describe_task()
