@@ -11,7 +11,7 @@ step it
    itself, noise-free);
 2. rolls them all out in **one** ``mujoco.rollout`` call from the observed state;
 3. scores each with the task's own reward computed from the rolled-out states (:class:`TaskReward`: the
-   dm_control suite's reacher / point_mass reward, plus an optional dense ``shaping`` term, minus the
+   dm_control suite's reacher / point_mass / swing-up reward, plus an optional dense ``shaping`` term, minus the
    fingertip or mass distance, which breaks the ties of the sparse reacher reward far from the target);
 4. averages the sequences with weights ``exp((S - max S) / (temperature * (max S - min S)))`` into the
    new plan, applies its first control and shifts the plan one step (the warm start of the next step).
@@ -44,7 +44,8 @@ from hlmdp.utils import as_generator, check_count
 
 __all__ = ["MPPIPolicy", "TaskReward", "episode_returns", "seconds_per_step"]
 
-_DOMAINS = ("reacher", "point_mass")
+_DOMAINS = ("reacher", "point_mass", "pendulum", "cartpole", "acrobot")
+_SWING_UPS = ("pendulum", "cartpole", "acrobot")
 
 
 def _tolerance_gaussian(d: np.ndarray, bound: float, margin: float) -> np.ndarray:
@@ -57,18 +58,45 @@ def _tolerance_gaussian(d: np.ndarray, bound: float, margin: float) -> np.ndarra
     return np.where(d <= bound, 1.0, np.exp(-0.5 * (x * scale) ** 2))
 
 
+def _site_xz(model: mujoco.MjModel, qpos: np.ndarray, site: str) -> np.ndarray:
+    """``(E, 2)`` world (x, z) of ``site`` on a chain of hinges about y (acrobot), vectorised over states."""
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+    if i < 0:
+        raise ValueError(f"model has no site {site!r}")
+    q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    xz = np.tile(model.site_pos[i, [0, 2]], (len(q), 1))
+    b = model.site_bodyid[i]
+    while b > 0:  # rotate into the parent frame by this body's hinge about y, then offset
+        if model.body_jntnum[b] == 1:
+            th = q[:, model.jnt_qposadr[model.body_jntadr[b]]]
+            c, s = np.cos(th), np.sin(th)
+            xz = np.stack([c * xz[:, 0] + s * xz[:, 1], -s * xz[:, 0] + c * xz[:, 1]], axis=1)
+        xz = xz + model.body_pos[b, [0, 2]]
+        b = model.body_parentid[b]
+    return xz
+
+
 @dataclass(frozen=True)
 class TaskReward:
-    """The reward of a dm_control suite task, computed from rolled-out states.
+    """The reward of a dm_control suite task, computed from rolled-out states (vectorised: the suite's own
+    ``get_reward`` is one Python call per state, far too slow for MPC's thousands of states per step; the
+    tests check these against it, :meth:`hlmdp.envs.dm_control_env.DMControlEnv.rewards_at`).
 
     Attributes:
         domain: ``"reacher"`` (``1`` when the fingertip is within ``bound`` of the target: dm_control's
-            ``tolerance(dist, (0, target + finger radius))``) or ``"point_mass"`` (``near * (4 + small) / 5``
+            ``tolerance(dist, (0, target + finger radius))``), ``"point_mass"`` (``near * (4 + small) / 5``
             with ``near = tolerance(dist, (0, bound), margin=bound)`` and ``small`` the mean over actuators
-            of ``1 - u^2``, dm_control's quadratic tolerance of the control with margin 1).
-        bound: the distance bound of the reward (reacher: target + finger radius; point_mass: target radius).
-        target: ``(x, y)`` target position; None: read from each observation (reacher's last two entries).
-        shaping: weight of the dense ``-distance`` term added per step (metres; 0 for the bare task reward).
+            of ``1 - u^2``, dm_control's quadratic tolerance of the control with margin 1), ``"pendulum"``
+            (``1`` when ``1 - cos(theta) <= bound``, the pole within 8 degrees of upright), ``"cartpole"``
+            (swing-up's smooth reward: ``(1 + cos theta) / 2`` times the centred, small-control and
+            small-velocity factors) or ``"acrobot"`` (``tolerance(tip-to-target, (0, bound), margin=1)``).
+        bound: the distance bound of the reward (reacher: target + finger radius; point_mass and acrobot:
+            target radius; pendulum: ``1 - cos 8deg``; cartpole: its centring margin, 2).
+        target: ``(x, y)`` target position (acrobot: world ``(x, z)``); None: read from each observation
+            (reacher's last two entries) or none (pendulum, cartpole).
+        shaping: weight of the dense ``-distance`` term added per step (0 for the bare task reward). The
+            distance is the effector's to the target (reacher, point_mass, acrobot) or ``1 - cos(theta)``
+            of the pole (pendulum, cartpole).
     """
 
     domain: str
@@ -84,32 +112,62 @@ class TaskReward:
         if not self.shaping >= 0:
             raise ValueError(f"shaping must be >= 0, got {self.shaping!r}")
 
+    @property
+    def reads_target(self) -> bool:
+        """The target is the observation's last two entries (reacher)."""
+        return self.target is None and self.domain not in ("pendulum", "cartpole")
+
     def position(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
-        """``(E, 2)`` world (x, y) of the effector (reacher fingertip, point mass) for ``(E, nq)`` ``qpos``."""
+        """``(E, 2)`` world position of the effector (reacher fingertip, point mass, acrobot tip (x, z))."""
         if self.domain == "reacher":
             return fingertip(model, qpos)
+        if self.domain == "acrobot":
+            return _site_xz(model, qpos, "tip")
         return np.asarray(qpos, dtype=np.float64)[:, :2]
 
-    def distance(self, model: mujoco.MjModel, qpos: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """``(E,)`` effector-to-target distance."""
+    def distance(self, model: mujoco.MjModel, qpos: np.ndarray, target: np.ndarray | None) -> np.ndarray:
+        """``(E,)`` effector-to-target distance (pendulum, cartpole: ``1 - cos`` of the pole angle)."""
+        if self.domain in ("pendulum", "cartpole"):
+            return 1.0 - np.cos(np.asarray(qpos, dtype=np.float64)[:, -1])
         return np.linalg.norm(self.position(model, qpos) - np.asarray(target, dtype=np.float64), axis=1)
 
     def task(
-        self, model: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray, target: np.ndarray
+        self,
+        model: mujoco.MjModel,
+        qpos: np.ndarray,
+        ctrl: np.ndarray,
+        target: np.ndarray | None,
+        qvel: np.ndarray | None = None,
     ) -> np.ndarray:
-        """``(E,)`` the suite's own reward of states ``qpos`` ``(E, nq)`` reached under ``ctrl`` ``(E, nu)``."""
+        """``(E,)`` the suite's own reward of states ``qpos`` ``(E, nq)`` (``qvel`` ``(E, nv)``, needed by
+        cartpole) reached under ``ctrl`` ``(E, nu)``."""
         d = self.distance(model, qpos, target)
-        if self.domain == "reacher":
+        if self.domain in ("reacher", "pendulum"):
             return (d <= self.bound).astype(np.float64)
-        near = _tolerance_gaussian(d, self.bound, self.bound)
-        small = np.clip(1.0 - np.asarray(ctrl, dtype=np.float64) ** 2, 0.0, 1.0).mean(axis=1)
-        return near * (4.0 + small) / 5.0
+        if self.domain == "acrobot":
+            return _tolerance_gaussian(d, self.bound, 1.0)
+        u = np.asarray(ctrl, dtype=np.float64)
+        small = np.clip(1.0 - u**2, 0.0, 1.0)
+        if self.domain == "point_mass":
+            return _tolerance_gaussian(d, self.bound, self.bound) * (4.0 + small.mean(axis=1)) / 5.0
+        if qvel is None:
+            raise ValueError("cartpole's reward needs qvel (its small-velocity factor)")
+        q, v = np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+        upright = (np.cos(q[:, 1:]).mean(axis=1) + 1.0) / 2.0
+        centred = (1.0 + _tolerance_gaussian(np.abs(q[:, 0]), 0.0, self.bound)) / 2.0
+        slow = (1.0 + _tolerance_gaussian(np.abs(v[:, 1:]), 0.0, 5.0).min(axis=1)) / 2.0
+        return upright * (4.0 + small[:, 0]) / 5.0 * slow * centred
 
     def score(
-        self, model: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray, target: np.ndarray
+        self,
+        model: mujoco.MjModel,
+        qpos: np.ndarray,
+        ctrl: np.ndarray,
+        target: np.ndarray | None,
+        qvel: np.ndarray | None = None,
     ) -> np.ndarray:
         """``(E,)`` the planning score: task reward minus ``shaping * distance``."""
-        r = self.task(model, qpos, ctrl, target)
+        r = self.task(model, qpos, ctrl, target, qvel)
         if self.shaping:
             r = r - self.shaping * self.distance(model, qpos, target)
         return r
@@ -117,17 +175,33 @@ class TaskReward:
     @classmethod
     def of_env(cls, env: gym.Env, *, shaping: float = 0.0) -> TaskReward:
         """The reward of a :class:`hlmdp.envs.dm_control_env.DMControlEnv` task (its target sizes), from the
-        env's task description (:class:`hlmdp.envs.descriptions.MuJoCoTask`)."""
+        env's task description (:class:`hlmdp.envs.descriptions.MuJoCoTask`; the swing-ups: their model)."""
+        base = env.unwrapped
+        if isinstance(base, DMControlEnv) and base.domain in _SWING_UPS:
+            return cls._swing_up(base, shaping)
         task = _dm_control_task(env)
         if task.region is None:  # reacher: the target is read from each observation
             return cls("reacher", task.radius, None, shaping)
         return cls("point_mass", task.region.radius, task.region.pos, shaping)
 
+    @classmethod
+    def _swing_up(cls, env: DMControlEnv, shaping: float) -> TaskReward:
+        if env.obs_layout != "hlmdp" or abs(env.control_timestep - env.model.opt.timestep) > 1e-12:
+            raise ValueError("a swing-up needs obs_layout='hlmdp' and one physics step per env step")
+        if env.domain == "pendulum":
+            return cls("pendulum", 1.0 - float(np.cos(np.deg2rad(8.0))), None, shaping)  # suite's 8 degrees
+        if env.domain == "cartpole":
+            return cls("cartpole", 2.0, None, shaping)
+        m = env.model
+        i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "target")
+        xz = _site_xz(m, np.zeros((1, m.nq)), "target")[0]
+        return cls("acrobot", float(m.site_size[i, 0]), (float(xz[0]), float(xz[1])), shaping)
+
 
 def _dm_control_task(env: gym.Env) -> MuJoCoTask:
     """The task description of a dm_control reacher or point_mass env; ``ValueError`` for another env."""
     base = env.unwrapped
-    if not isinstance(base, DMControlEnv) or base.domain not in _DOMAINS:
+    if not isinstance(base, DMControlEnv) or base.domain not in ("reacher", "point_mass"):
         raise ValueError(f"TaskReward supports dm_control's {_DOMAINS} envs, got {type(base).__name__}")
     return base.task_description()
 
@@ -179,7 +253,7 @@ class MPPIPolicy(Policy):
         self.model = copy.deepcopy(model)  # a private copy: the env's physics is never touched
         self.reward = reward
         self.nq, self.nv, self.nu = self.model.nq, self.model.nv, self.model.nu
-        self.n_obs = self.nq + self.nv + (2 if reward.target is None else 0)
+        self.n_obs = self.nq + self.nv + (2 if reward.reads_target else 0)
         self.ctrlrange = np.array(self.model.actuator_ctrlrange, dtype=np.float64)
         self._mid = self.ctrlrange.mean(axis=1)
         self._half = (self.ctrlrange[:, 1] - self.ctrlrange[:, 0]) / 2
@@ -248,7 +322,7 @@ class MPPIPolicy(Policy):
             raise ValueError(f"observation must have shape ({self.n_obs},), got {obs.shape}")
         if self._pool is None:
             raise RuntimeError("MPPIPolicy is closed")
-        target = obs[self.nq + self.nv :] if self.reward.target is None else np.asarray(self.reward.target)
+        target = obs[self.nq + self.nv :] if self.reward.reads_target else self.reward.target
         state = self._base.copy()
         state[1 : 1 + self.nq] = obs[: self.nq]
         state[1 + self.nq : 1 + self.nq + self.nv] = obs[self.nq : self.nq + self.nv]
@@ -261,7 +335,9 @@ class MPPIPolicy(Policy):
             out, _ = self._pool.rollout(self.model, self._data, np.tile(state, (N, 1)), ctrl)
             self.physics_steps += N * H
             qpos = out[:, :, 1 : 1 + self.nq].reshape(N * H, self.nq)
-            S = self.reward.score(self.model, qpos, ctrl.reshape(N * H, self.nu), target).reshape(N, H).sum(1)
+            qvel = out[:, :, 1 + self.nq : 1 + self.nq + self.nv].reshape(N * H, self.nv)
+            u = ctrl.reshape(N * H, self.nu)
+            S = self.reward.score(self.model, qpos, u, target, qvel).reshape(N, H).sum(1)
             spread = S.max() - S.min()
             if self.temperature == 0 or spread <= 0:
                 w = (S == S.max()).astype(np.float64)

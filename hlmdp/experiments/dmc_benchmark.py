@@ -1,14 +1,20 @@
 """dm_control's own benchmark: full-episode returns of the zero-shot LMDP policy against sampling MPC.
 
-Tasks are the suite's ``reacher-easy``, ``reacher-hard`` and ``point_mass-easy`` (gymnasium ids
-``hlmdp/DMC-<task>-v0`` with ``terminate_on_success=False``, so every episode runs dm_control's 1000 steps
-and the return is the suite's score). Policies, all acting from the observation alone:
+Tasks are the suite's ``reacher-easy``, ``reacher-hard``, ``point_mass-easy`` and the swing-ups
+``pendulum-swingup``, ``cartpole-swingup``, ``acrobot-swingup`` (gymnasium ids ``hlmdp/DMC-<task>-v0`` with
+``terminate_on_success=False``, so every episode runs dm_control's 1000 steps and the return is the suite's
+score; the quick run keeps the first three). Policies, all acting from the observation alone:
 
 * ``lmdp``: :class:`hlmdp.policies.MuJoCoLMDPPolicy` with its dm_control defaults: the graph of the task's
   own model (scenes ``dmc_reacher`` / ``dmc_point_mass``; one graph per domain serves every target, the
   desirability of each new target is one back-substitution, Sec. 3.2's task composition), the
-  ``receding`` executor and the local controller near the target.
-* ``local_only``: the ablation, the local controller alone from the first step (no graph).
+  ``receding`` executor and the local controller near the target. On a swing-up (momentum matters, no
+  rest state to plan over) it is the phase-space policy (:class:`hlmdp.policies.PhaseLMDPPolicy`: the
+  average-cost LMDP of the suite's own reward on a graph over ``(qpos, qvel)``, no local controller).
+* ``lmdp_alone``: reacher and point_mass without the local controller, the phase-space policy on the
+  task's phase-space graph (reaching and staying both from ``z``; on a swing-up ``lmdp`` already is this).
+* ``local_only``: the ablation, the local controller alone from the first step (no graph; reacher and
+  point_mass only).
 * ``mppi``: :class:`hlmdp.baselines.MPPIPolicy` on the true simulator (no sampling up front, its
   compute is spent at every step).
 * ``random``: uniform controls.
@@ -16,7 +22,10 @@ and the return is the suite's score). Policies, all acting from the observation 
 Recorded: ``returns[task][policy] = {mean, sd, min, per_episode}``; ``time_in_target[task][policy]``
 (per episode, steps whose reward reaches 1 - 1e-6: the effector inside the reward's bound);
 ``first_contact[task][policy]`` (first such step, -1 if none); ``sample_steps[task]`` (physics steps
-spent sampling the LMDP graph; the other policies sample nothing up front); ``seconds_per_step[policy]``
+spent sampling the LMDP graph; the other policies sample nothing up front), ``graph_build_seconds[task]``
+(its sampling wall clock, when it was built, also for a cached graph) and ``policy_build_seconds[task]
+[policy]`` (graph load and task solve); ``phase_graph[task]`` the same for ``lmdp_alone``'s graph;
+``skipped[task]`` the policies that do not apply to a task; ``seconds_per_step[policy]``
 (wall clock of ``act`` per env step over all tasks) and ``seconds_per_step_per_task[policy][task]``;
 ``lookahead_per_step[policy][task]`` (simulated physics steps per env step); the env seeds (episode ``i``
 uses seed ``first_seed + i``, for the env and the policy; the controllers were developed on seeds
@@ -38,10 +47,14 @@ import numpy as np
 from hlmdp.baselines import MPPIPolicy, episode_returns
 from hlmdp.experiment import Config, Experiment
 from hlmdp.mujoco.control import PD_GAINS, JacobianPD
-from hlmdp.policies import MuJoCoLMDPPolicy, Policy, RandomPolicy
+from hlmdp.policies import MuJoCoLMDPPolicy, PhaseLMDPPolicy, Policy, RandomPolicy
 
 TASKS = ("reacher-easy", "reacher-hard", "point_mass-easy")
+SWING_UPS = ("pendulum-swingup", "cartpole-swingup", "acrobot-swingup")
+ALL_TASKS = TASKS + SWING_UPS
 POLICIES = ("lmdp", "local_only", "mppi", "random")
+ALL_POLICIES = ("lmdp", "lmdp_alone", "local_only", "mppi", "random")
+_NOT_ON_SWING_UPS = ("lmdp_alone", "local_only")  # lmdp is the LMDP alone there; no local controller
 HIT = 1.0 - 1e-6  # a step "in the target": the reward's bound is met
 
 
@@ -50,8 +63,8 @@ class DmcBenchmarkConfig(Config):
     """``episodes`` full episodes per task on env seeds ``first_seed + i`` (``max_steps``: cut episodes,
     for smoke tests only); MPPI's ``mppi_horizon`` and ``mppi_samples``."""
 
-    tasks: tuple[str, ...] = TASKS
-    policies: tuple[str, ...] = POLICIES
+    tasks: tuple[str, ...] = ALL_TASKS
+    policies: tuple[str, ...] = ALL_POLICIES
     episodes: int = 50
     first_seed: int = 7000
     max_steps: int | None = None
@@ -84,17 +97,19 @@ def make_policy(name: str, env: gym.Env, config: DmcBenchmarkConfig) -> Policy:
     """The policy ``name`` for ``env`` (each is reset with the episode's seed by :func:`episode_returns`)."""
     if name == "lmdp":
         return MuJoCoLMDPPolicy.for_env(env, seed=0)
+    if name == "lmdp_alone":
+        return PhaseLMDPPolicy.for_env(env, seed=0)
     if name == "local_only":
         return LocalOnly(env)
     if name == "mppi":
         return MPPIPolicy.for_env(env, seed=0, horizon=config.mppi_horizon, samples=config.mppi_samples)
     if name == "random":
         return RandomPolicy(env.action_space)
-    raise ValueError(f"unknown policy {name!r}; choose from {POLICIES}")
+    raise ValueError(f"unknown policy {name!r}; choose from {ALL_POLICIES}")
 
 
 def _lookahead(policy: Policy, steps: int) -> float:
-    if isinstance(policy, MuJoCoLMDPPolicy):
+    if isinstance(policy, MuJoCoLMDPPolicy | PhaseLMDPPolicy):
         return policy.decisions * policy.lookahead_per_decision() / steps
     if isinstance(policy, MPPIPolicy):
         return policy.physics_steps / steps
@@ -103,35 +118,35 @@ def _lookahead(policy: Policy, steps: int) -> float:
 
 def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
     for t in config.tasks:
-        if t not in TASKS:
-            raise ValueError(f"unknown task {t!r}; choose from {TASKS}")
+        if t not in ALL_TASKS:
+            raise ValueError(f"unknown task {t!r}; choose from {ALL_TASKS}")
+    for name in config.policies:
+        if name not in ALL_POLICIES:
+            raise ValueError(f"unknown policy {name!r}; choose from {ALL_POLICIES}")
     env_seeds = list(range(config.first_seed, config.first_seed + config.episodes))
-    out: dict[str, Any] = {
-        "env_seeds": env_seeds,
-        "load_average_start": list(os.getloadavg()),
-        "returns": {},
-        "time_in_target": {},
-        "first_contact": {},
-        "sample_steps": {},
-        "graph": {},
-        "seconds_per_step_per_task": {},
-        "lookahead_per_step": {},
-        "local_share": {},
-        "wall_seconds": {},
-    }
+    keys = (
+        "returns",
+        "time_in_target",
+        "first_contact",
+        "sample_steps",
+        "graph",
+        "seconds_per_step_per_task",
+    )
+    out: dict[str, Any] = {"env_seeds": env_seeds, "load_average_start": list(os.getloadavg())}
+    out |= {k: {} for k in (*keys, "lookahead_per_step", "local_share", "wall_seconds")}
     spent: dict[str, list[float]] = {}
     for task in config.tasks:
         env = gym.make(f"hlmdp/DMC-{task}-v0", terminate_on_success=False)
         for key in ("returns", "time_in_target", "first_contact"):
             out[key][task] = {}
         for name in config.policies:
+            if task in SWING_UPS and name in _NOT_ON_SWING_UPS:
+                out.setdefault("skipped", {}).setdefault(task, []).append(name)
+                continue
+            t0 = time.perf_counter()
             policy = make_policy(name, env, config)
-            if name == "lmdp":
-                out["sample_steps"][task] = int(policy.graph.report["physics_steps"])
-                rep = policy.graph.report
-                out["graph"][task] = {"scene": policy.graph.name, "cells": int(policy.graph.n)} | {
-                    k: rep.get(k) for k in ("self_loop_share", "drift_max_cells")
-                }
+            out.setdefault("policy_build_seconds", {}).setdefault(task, {})[name] = time.perf_counter() - t0
+            _record_graph(out, task, name, policy)
             res, hits, first, wall = _episodes(env, policy, env_seeds, config.max_steps)
             R = res["returns"]
             out["returns"][task][name] = {
@@ -152,11 +167,33 @@ def run(config: DmcBenchmarkConfig, seeds: list[int]) -> dict:
             spent.setdefault(name + "/steps", []).append(steps)
             policy.close()
         env.close()
+    ran = [name for name in config.policies if name in spent]
     out["seconds_per_step"] = {
-        name: float(sum(spent[name]) / max(1, sum(spent[name + "/steps"]))) for name in config.policies
+        name: float(sum(spent[name]) / max(1, sum(spent[name + "/steps"]))) for name in ran
     }
     out["load_average_end"] = list(os.getloadavg())
     return out
+
+
+def _record_graph(out: dict, task: str, name: str, policy: Policy) -> None:
+    """The graph of an LMDP policy: ``sample_steps``, ``graph``, ``graph_build_seconds`` for ``lmdp``,
+    ``phase_graph`` for ``lmdp_alone``."""
+    if name not in ("lmdp", "lmdp_alone"):
+        return
+    rep = policy.graph.report
+    if name == "lmdp":
+        out["sample_steps"][task] = int(rep["physics_steps"])
+        out["graph"][task] = {"scene": policy.graph.name, "cells": int(policy.graph.n)} | {
+            k: rep.get(k) for k in ("self_loop_share", "drift_max_cells")
+        }
+        out.setdefault("graph_build_seconds", {})[task] = rep.get("build_s")
+        return
+    out.setdefault("phase_graph", {})[task] = {
+        "scene": policy.graph.name,
+        "cells": int(policy.graph.n),
+        "sample_steps": int(rep["physics_steps"]),
+        "build_seconds": rep.get("build_s"),
+    }
 
 
 def _episodes(
@@ -179,7 +216,7 @@ def _episodes(
 
 
 CONFIG = DmcBenchmarkConfig()
-QUICK = replace(CONFIG, episodes=3)
+QUICK = replace(CONFIG, tasks=TASKS, policies=POLICIES, episodes=3)
 
 EXPERIMENT = Experiment(
     id="dmc_benchmark",

@@ -152,3 +152,41 @@ def test_bad_arguments():
             MPPIPolicy.for_env(flat)
     finally:
         flat.close()
+
+
+@pytest.mark.parametrize("domain", ["pendulum", "cartpole", "acrobot"])
+def test_swing_up_task_reward_matches_the_suite_reward(domain):
+    """The vectorised swing-up rewards agree with dm_control's own get_reward (rewards_at) on random
+    states and controls, moving and at rest, including states near the reward's bounds."""
+    env = _env(domain, "swingup")
+    try:
+        env.reset(seed=3)
+        rew = TaskReward.of_env(env)
+        m = env.model
+        rng = np.random.default_rng(0)
+        E = 200
+        qpos = rng.uniform(-np.pi, np.pi, size=(E, m.nq))
+        qpos[: E // 4, :] *= 0.2  # near upright: inside and around the reward's bound
+        if domain == "cartpole":
+            qpos[:, 0] = rng.uniform(-2.5, 2.5, size=E)
+        qvel = rng.normal(scale=4.0, size=(E, m.nv))
+        ctrl = rng.uniform(-1, 1, size=(E, m.nu))
+        ref = env.rewards_at(qpos, qvel, ctrl)
+        got = rew.task(m, qpos, ctrl, None if rew.target is None else np.array(rew.target), qvel)
+        np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+        assert ref.min() < 0.5 < ref.max() or (domain == "pendulum" and 0 < ref.sum() < E)
+    finally:
+        env.close()
+
+
+def test_mppi_acts_on_a_swing_up():
+    """MPPI scores its rollouts with the swing-up's reward (the observation has no target)."""
+    env = _env("pendulum", "swingup")
+    try:
+        pol = MPPIPolicy.for_env(env, seed=0, horizon=5, samples=8)
+        obs, _ = env.reset(seed=1)
+        assert pol.n_obs == 2 and pol.act(obs).shape == (1,)
+        assert pol.physics_steps == 40
+        pol.close()
+    finally:
+        env.close()
