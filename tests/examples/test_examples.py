@@ -15,6 +15,7 @@ TESTED = {
     "discover_subtasks",
     "hierarchy_online",
     "mujoco_scene_video",
+    "dmc_swingup_video",
     "parallel_sweep",
 }
 
@@ -103,3 +104,12 @@ def test_parallel_sweep_resumes_and_matches_serial(tmp_path):
     cell = json.loads((out / "k4_seed1.json").read_text())
     run_cell = runpy.run_path(str(EXAMPLES / "parallel_sweep.py"), run_name="example_sweep")["run_cell"]
     assert run_cell(cell["config"]) == cell["result"]  # serial here, bit for bit the pool's number
+
+
+def test_dmc_swingup_video(tmp_path, monkeypatch):
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+    out = run_example("dmc_swingup_video", "--out", str(tmp_path))
+    # random control never lifts the pole into the reward's 8 degrees; the LMDP swings up and stays
+    assert out["upright"] >= 100 and 0 <= out["first_upright"] < 150
+    if out["video"] is not None:
+        assert out["video"].stat().st_size > 5_000
