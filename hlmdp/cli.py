@@ -1,7 +1,10 @@
 """Command line: ``hlmdp experiment``, ``hlmdp demo``, ``hlmdp evaluate`` (and ``hlmdp --version``).
 
-A bad argument, setting, output path or environment variable ends in one line on stderr naming it, and
-exit status 2; every file written is printed.
+Every input is checked before any work starts: a bad argument, setting, output path or environment
+variable (every ``HLMDP_*`` one and ``MUJOCO_GL``, for every subcommand) ends in one line on stderr naming
+it, and exit status 2; every file written is printed. Ctrl-C (SIGINT) and SIGTERM end a command with one
+line, exit status 130 / 143, worker processes ended and no half-written file; an interrupted experiment
+says whether rerunning the same command resumes it.
 
 Subcommands owned by other modules are attached lazily: a module that provides
 ``add_arguments(parser)`` and ``main(args) -> int`` (``hlmdp.experiments.mujoco_demo``, ``hlmdp.evaluate``).
@@ -10,14 +13,21 @@ Subcommands owned by other modules are attached lazily: a module that provides
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import importlib
 import json
+import signal
 import sys
+from collections.abc import Callable, Iterator
+from types import FrameType
+from typing import NoReturn
 
-from hlmdp import __version__
-from hlmdp.experiment import SettingsError, find_experiments, run_experiment
-from hlmdp.parallel import Backend, add_backend_arguments
-from hlmdp.utils import output_dir, quiet_progress
+from hlmdp import __version__, parallel
+from hlmdp.environment import check_environment
+from hlmdp.experiment import Experiment, SettingsError, check_run, find_experiments, run_experiment
+from hlmdp.parallel import Backend, Terminated, add_backend_arguments
+from hlmdp.utils import PathError, output_dir, output_file, quiet_progress
 
 __all__ = ["main"]
 
@@ -30,6 +40,17 @@ _PLUGINS = {
 }
 
 
+class _UsageError(Exception):
+    """A command line argparse refuses; :func:`main` prints it as one line and returns 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``prog: error: message``) instead of usage and error."""
+
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(f"{self.prog}: error: {message}")
+
+
 def _parse_value(text: str):
     try:
         return json.loads(text)
@@ -37,10 +58,20 @@ def _parse_value(text: str):
         return text
 
 
+def _overrides(items: list[str] | None) -> dict:
+    overrides = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        overrides[k] = _parse_value(v)
+    return overrides
+
+
 def _experiment(args: argparse.Namespace) -> int:
     try:
         found = find_experiments(args.dir)
-    except ValueError as err:  # a missing or unloadable --dir folder
+    except ValueError as err:  # a missing --dir folder, or a module in it that does not load
         print(f"hlmdp experiment: {err}", file=sys.stderr)
         return 2
     if args.list or not args.ids:
@@ -53,20 +84,17 @@ def _experiment(args: argparse.Namespace) -> int:
     if unknown:
         print(f"unknown experiment(s): {', '.join(unknown)}; try 'hlmdp experiment --list'", file=sys.stderr)
         return 2
-    overrides = {}
-    for item in args.set or []:
-        if "=" not in item:
-            print(f"--set expects key=value, got {item!r}", file=sys.stderr)
-            return 2
-        k, v = item.split("=", 1)
-        overrides[k] = _parse_value(v)
-    try:  # every id's settings, the seeds, the backend and the output folder are checked before any runs
-        for i in ids:
-            found[i].settings(quick=args.quick, overrides=overrides)
+    try:  # every id's settings, seeds and size, the backend and the output folder, before any runs
+        overrides = _overrides(args.set)
         if args.seeds is not None and args.seeds < 1:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
         backend = Backend.from_args(args)
+        for i in ids:
+            check_run(found[i], quick=args.quick, seeds=args.seeds, overrides=overrides, backend=backend)
         out = output_dir(args.out, what="--out folder")
+        for i in ids:  # the record and figure paths too: nothing is written through a link or onto a device
+            for name in [f"{i}.json"] + ([f"{i}.png"] if found[i].plot is not None else []):
+                output_file(out / name, what="output file")
     except (SettingsError, ValueError) as err:
         print(f"hlmdp experiment: {err}", file=sys.stderr)
         return 2
@@ -80,7 +108,15 @@ def _experiment(args: argparse.Namespace) -> int:
                 overrides=overrides or None,
                 backend=backend,
             )
-        except OSError as err:  # the disk filled up or the folder went away mid-run
+        except KeyboardInterrupt as err:
+            print(f"hlmdp experiment: {i}: {_interrupted(found[i])}", file=sys.stderr)
+            return _status(err)
+        except (ConnectionError, PathError) as err:  # a cluster that does not answer, an output path replaced
+            print(f"hlmdp experiment: {i}: {err}", file=sys.stderr)
+            return 2
+        except (
+            OSError
+        ) as err:  # the disk filled up or the folder went away mid-run (the message names the file)
             print(f"hlmdp experiment: {i}: cannot write its results: {err}", file=sys.stderr)
             return 2
         written = [out / f"{i}.json"] + ([out / f"{i}.png"] if found[i].plot is not None else [])
@@ -88,8 +124,20 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupted(exp: Experiment) -> str:
+    if exp.run_seed is not None:  # finished seeds are kept in <out>/.cells and skipped on the next run
+        return "interrupted; rerun the same command to resume"
+    return "interrupted; nothing was written for it (it has no per-seed form, so a rerun starts it again)"
+
+
+def _status(err: KeyboardInterrupt | None = None) -> int:
+    """128 + the signal: 143 for SIGTERM, 130 for Ctrl-C."""
+    term = isinstance(err, Terminated) or (err is None and parallel.stop_requested() == signal.SIGTERM)
+    return 128 + (signal.SIGTERM if term else signal.SIGINT)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="hlmdp", description="Hierarchical multitask LMDPs: experiments, MuJoCo demos, evaluation."
     )
     p.add_argument("--version", action="version", version=f"hlmdp {__version__}")
@@ -125,7 +173,65 @@ def _unavailable(name: str, err: Exception) -> int:
     return 2
 
 
+def _stop(signum: int, frame: FrameType | None) -> NoReturn:
+    parallel.request_stop(signum)  # noted too, in case the exception is lost in a finaliser
+    raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _signals() -> Iterator[None]:
+    """While a command runs, SIGTERM raises :class:`~hlmdp.parallel.Terminated` in the main thread and
+    Ctrl-C ``KeyboardInterrupt`` (unless SIGINT is ignored, as in a shell's background job), so both
+    unwind through the same cleanup."""
+    parallel.reset_stop()
+    try:
+        old = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+        signal.signal(signal.SIGTERM, _stop)
+        if old[signal.SIGINT] is not signal.SIG_IGN:
+            signal.signal(signal.SIGINT, _stop)
+    except ValueError:  # not the main thread: leave signals to the caller
+        yield
+        return
+    hook = sys.unraisablehook
+    sys.unraisablehook = functools.partial(_unraisable, hook)
+    try:
+        yield
+    finally:
+        sys.unraisablehook = hook
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def _unraisable(hook: Callable[[object], None], info: object) -> None:
+    """A stop raised inside a finaliser cannot propagate (it is re-raised from the work loop instead):
+    leave it unprinted; anything else goes to the usual hook."""
+    if not isinstance(getattr(info, "exc_value", None), KeyboardInterrupt):
+        hook(info)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    with quiet_progress(getattr(args, "quiet", None)):  # --quiet silences every progress bar of the command
-        return int(args.func(args) or 0)
+    """Run one ``hlmdp`` command; returns its exit status (2 for a bad input, 130 / 143 when interrupted)."""
+    try:  # before argparse imports the subcommands' modules, which read MUJOCO_GL when they load
+        unknown = check_environment()
+    except ValueError as err:
+        print(f"hlmdp: {err}", file=sys.stderr)
+        return 2
+    for name in unknown:
+        print(f"hlmdp: note: ignoring unknown environment variable {name}", file=sys.stderr)
+    words = sys.argv[1:] if argv is None else argv
+    prog = " ".join(["hlmdp", *words[:1]]) if words[:1] and not words[0].startswith("-") else "hlmdp"
+    with _signals():
+        try:
+            args = build_parser().parse_args(argv)
+            with quiet_progress(getattr(args, "quiet", None)):  # --quiet silences every progress bar
+                status = int(args.func(args) or 0)
+            if parallel.stop_requested() is not None and status not in (130, 143):  # its exception was lost
+                print(f"{prog}: interrupted", file=sys.stderr)
+                return _status()
+            return status
+        except _UsageError as err:
+            print(err, file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as err:
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return _status(err)
