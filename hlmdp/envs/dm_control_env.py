@@ -14,8 +14,12 @@ Observation layouts:
 
 * ``obs_layout="flat"``: dm_control's observation dict flattened in its key order.
 * ``obs_layout="hlmdp"``: the layout of hlmdp's own MuJoCo envs, so one policy runs on both:
-  ``[qpos(n), qvel(n)]`` for point_mass, ``[qpos(n), qvel(n), target_xy(2)]`` for reacher
-  (``target_xy`` the target centre in world metres, read from ``geom_xpos``).
+  ``[qpos(n), qvel(n)]`` for point_mass and the swing-ups (pendulum, cartpole, acrobot),
+  ``[qpos(n), qvel(n), target_xy(2)]`` for reacher (``target_xy`` the target centre in world metres,
+  read from ``geom_xpos``). Unlimited hinges are reported as the physics holds them (not wrapped).
+
+:meth:`DMControlEnv.rewards_at` evaluates the suite's own reward at given states on a copy of the
+physics (a cell graph's per-cell cost comes from it, so no reward is re-written by hand).
 
 An environment the caller already holds is taken as it is: ``DMControlEnv(environment=suite.load(...))``
 (or a shimmy ``DmControlCompatibilityV0`` around one) steps that ``Environment``, reads the domain from its
@@ -49,17 +53,31 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from hlmdp.envs.descriptions import MuJoCoTask
+from hlmdp.envs.descriptions import MuJoCoTask, PhaseTask
 from hlmdp.envs.registry import check_box_action
 from hlmdp.mujoco.scenes import DiscRegion
 
 if TYPE_CHECKING:  # dm_control (and dm_env) load only when a dm_control env is made
     import dm_env
+    from dm_control.mujoco import Physics
+    from dm_control.suite.base import Task
 
-__all__ = ["DMControlEnv", "DMEnvironment", "dm_environment", "hlmdp_observation"]
+__all__ = ["DMControlEnv", "DMEnvironment", "SuiteReward", "dm_environment", "hlmdp_observation"]
 
 _LAYOUTS = ("flat", "hlmdp")
+HLMDP_LAYOUT_DOMAINS = ("reacher", "point_mass", "pendulum", "cartpole", "acrobot")
 _DESCRIBED = {"reacher": "dmc_reacher", "point_mass": "dmc_point_mass"}  # domain -> scene of its graph
+# domain -> (phase-space scene, lam, horizon). lam measured on dev episodes (pendulum: 0.1 swings up late or
+# never in some episodes, 0.3-1.0 alike; cartpole: 1.0 above 0.3); reacher's target moves every episode: a
+# 50-macro-step horizon (250 env steps, several times the longest reach) gives the average-cost policy's
+# returns at a fiftieth of its iterations.
+_PHASE = {
+    "pendulum": ("dmc_pendulum", 0.3, None),
+    "cartpole": ("dmc_cartpole", 1.0, None),
+    "acrobot": ("dmc_acrobot", 1.0, None),
+    "reacher": ("dmc_reacher_phase", 0.5, 50),
+    "point_mass": ("dmc_point_mass_phase", 0.5, None),
+}
 
 
 class DMEnvironment(Protocol):
@@ -106,7 +124,8 @@ def _domain(environment: DMEnvironment) -> str:
 def hlmdp_observation(environment: DMEnvironment, domain: str | None = None) -> np.ndarray:
     """The ``"hlmdp"`` observation of a dm_control environment's current state, float64.
 
-    ``[qpos(n), qvel(n)]`` for point_mass; ``[qpos(n), qvel(n), target_xy(2)]`` for reacher, ``target_xy``
+    ``[qpos(n), qvel(n)]`` for point_mass and the swing-ups (pendulum, cartpole, acrobot);
+    ``[qpos(n), qvel(n), target_xy(2)]`` for reacher, ``target_xy``
     the target centre in world metres (``geom_xpos`` of the ``target`` geom): the layout of hlmdp's own
     MuJoCo envs, on which :class:`hlmdp.policies.MuJoCoLMDPPolicy` acts.
 
@@ -118,9 +137,9 @@ def hlmdp_observation(environment: DMEnvironment, domain: str | None = None) -> 
     if env is None:
         raise TypeError(f"environment must be a dm_control Environment, got {type(environment).__name__}")
     domain = _domain(env) if domain is None else domain
-    if domain not in _DESCRIBED:
+    if domain not in HLMDP_LAYOUT_DOMAINS:
         raise ValueError(
-            f"the 'hlmdp' observation layout is defined for reacher and point_mass, not {domain}"
+            f"the 'hlmdp' observation layout is defined for {', '.join(HLMDP_LAYOUT_DOMAINS)}, not {domain}"
         )
     physics = env.physics
     parts = [np.array(physics.data.qpos, dtype=np.float64), np.array(physics.data.qvel, dtype=np.float64)]
@@ -163,8 +182,10 @@ class DMControlEnv(gym.Env):
             raise ValueError(f"obs_layout must be one of {_LAYOUTS}, got {obs_layout!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if obs_layout == "hlmdp" and domain not in ("reacher", "point_mass"):
-            raise ValueError("obs_layout='hlmdp' is defined for reacher and point_mass only; use 'flat'")
+        if obs_layout == "hlmdp" and domain not in HLMDP_LAYOUT_DOMAINS:
+            raise ValueError(
+                f"obs_layout='hlmdp' is defined for {', '.join(HLMDP_LAYOUT_DOMAINS)} only; use 'flat'"
+            )
         self.domain, self.task, self.obs_layout = domain, task, obs_layout
         self.success_reward = float(success_reward)
         if not isinstance(terminate_on_success, bool | np.bool_):
@@ -218,13 +239,35 @@ class DMControlEnv(gym.Env):
         """``(2,)`` world (x, y) of the target centre this episode (``geom_xpos`` of the target geom)."""
         return np.array(self.physics.named.data.geom_xpos["target", :2], dtype=np.float64)
 
-    def task_description(self) -> MuJoCoTask:
-        """The task for an LMDP controller of the suite's model (scenes ``dmc_reacher``, ``dmc_point_mass``).
+    def rewards_at(
+        self, qpos: np.ndarray, qvel: np.ndarray | None = None, ctrl: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``(E,)`` the suite's own ``get_reward`` at the states ``(qpos, qvel)`` ``(E, nq)``, ``(E, nv)`` with
+        controls ``ctrl`` ``(E, nu)`` (default: at rest, zero control), this episode's task (its target).
+
+        Evaluated on a copy of the physics (``mj_forward`` at each state), so the episode is untouched;
+        :meth:`suite_reward` keeps one copy for many calls.
+        """
+        reward = self.suite_reward()
+        try:
+            return reward(qpos, qvel, ctrl)
+        finally:
+            reward.close()
+
+    def suite_reward(self) -> SuiteReward:
+        """The suite's reward of this episode's task as a :class:`SuiteReward` (one physics copy, reused)."""
+        return SuiteReward(self.physics, self._env.task)
+
+    def task_description(self) -> MuJoCoTask | PhaseTask:
+        """The task for an LMDP controller of the suite's model: reacher and point_mass on their rest-state
+        scenes (``dmc_reacher``, ``dmc_point_mass``), the swing-ups as :meth:`phase_task_description`.
 
         Raises:
             ValueError: a domain other than reacher or point_mass, the ``"flat"`` layout, or several physics
                 steps per env step (the controller acts from each physics step's observation).
         """
+        if self.domain in _PHASE and self.domain not in _DESCRIBED:
+            return self.phase_task_description()
         if self.domain not in _DESCRIBED or self.obs_layout != "hlmdp":
             raise ValueError(
                 "the MuJoCo LMDP policy runs on dm_control's reacher and point_mass with obs_layout='hlmdp' "
@@ -240,6 +283,25 @@ class DMControlEnv(gym.Env):
             (float(xy[0]), float(xy[1])), self.reward_bound, label=f"{self.domain}-{self.task} target"
         )
         return MuJoCoTask(_DESCRIBED["point_mass"], region=disc, **kw)
+
+    def phase_task_description(self) -> PhaseTask:
+        """The task of the suite's own reward on the domain's phase-space scene (any of :data:`_PHASE`'s
+        domains): the average-cost LMDP of cell cost ``1 - r`` (reacher: a finite horizon, its target read
+        from each observation).
+
+        Raises:
+            ValueError: another domain, the ``"flat"`` layout, or several physics steps per env step.
+        """
+        if self.domain not in _PHASE or self.obs_layout != "hlmdp":
+            raise ValueError(
+                f"the phase-space LMDP policy runs on dm_control's {', '.join(_PHASE)} with "
+                f"obs_layout='hlmdp' only (got {self.domain}, obs_layout={self.obs_layout!r})"
+            )
+        if abs(self.control_timestep - self.model.opt.timestep) > 1e-12:
+            raise ValueError("the policy needs one physics step per env step")
+        scene, lam, horizon = _PHASE[self.domain]
+        target = self.domain == "reacher"
+        return PhaseTask(scene, self.suite_reward, lam, horizon=horizon, target_in_obs=target)
 
     def set_task(self, options: dict) -> None:
         """dm_control's task is its own: ``ValueError`` for any task option."""
@@ -323,3 +385,44 @@ class DMControlEnv(gym.Env):
                 self._env.physics.free()
             self._env = None
         self._closed = True
+
+
+class SuiteReward:
+    """A dm_control task's own ``get_reward`` at given states, on a private copy of the physics.
+
+    The copy is taken once (so it holds the task's target of that moment) and reused by every call; the
+    env's physics is never touched. Call :meth:`close` to free the copy.
+    """
+
+    def __init__(self, physics: Physics, task: Task) -> None:
+        self._physics = physics.copy(share_model=True)
+        self._task = task
+        m = self._physics.model
+        self.nq, self.nv, self.nu = int(m.nq), int(m.nv), int(m.nu)
+
+    def __call__(
+        self, qpos: np.ndarray, qvel: np.ndarray | None = None, ctrl: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``(E,)`` rewards at ``qpos`` ``(E, nq)`` with ``qvel`` ``(E, nv)`` and ``ctrl`` ``(E, nu)`` (default 0)."""
+        if self._physics is None:
+            raise RuntimeError("SuiteReward is closed")
+        qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+        E = len(qpos)
+        qvel = np.zeros((E, self.nv)) if qvel is None else np.atleast_2d(np.asarray(qvel, dtype=np.float64))
+        ctrl = np.zeros((E, self.nu)) if ctrl is None else np.atleast_2d(np.asarray(ctrl, dtype=np.float64))
+        for name, a, k in (("qpos", qpos, self.nq), ("qvel", qvel, self.nv), ("ctrl", ctrl, self.nu)):
+            if a.shape != (E, k) or not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be finite with shape ({E}, {k}), got {a.shape}")
+        phys = self._physics
+        m, d = phys.model.ptr, phys.data.ptr
+        out = np.empty(E)
+        for i in range(E):  # the suite's reward is a per-physics Python function: one state at a time
+            d.qpos[:], d.qvel[:], d.ctrl[:] = qpos[i], qvel[i], ctrl[i]
+            mujoco.mj_forward(m, d)
+            out[i] = float(self._task.get_reward(phys))
+        return out
+
+    def close(self) -> None:
+        if self._physics is not None:
+            self._physics.free()
+            self._physics = None

@@ -11,10 +11,10 @@ discretisation :class:`~hlmdp.mujoco.grid.GridSettings` (the grid ``cells``, ``l
 control) and named tasks. A task is a :class:`Region`: a :class:`BoxRegion` or a :class:`DiscRegion` in
 ``qpos`` (point masses) or a :class:`TargetRegion` in fingertip space (reachers).
 
-dm_control's own suite tasks are scenes too (``dmc_reacher``, ``dmc_point_mass``: file
-``"dm_control:<domain>"``): their XML is read through ``dm_control.suite`` and resolved like ours, so the
-graph of a suite task is sampled from exactly the physics its benchmark runs, through the same
-discretiser and cache.
+dm_control's own suite tasks are scenes too (``dmc_reacher``, ``dmc_point_mass``, file
+``"dm_control:<domain>"``; their phase-space scenes are in :mod:`hlmdp.mujoco.phase_scenes`): their XML is
+read through ``dm_control.suite`` and resolved like ours, so the graph of a suite task is sampled from
+exactly the physics its benchmark runs, through the same discretiser and cache.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ TESTED = {
     "discover_subtasks",
     "hierarchy_online",
     "mujoco_scene_video",
+    "dmc_swingup_video",
     "parallel_sweep",
     "dm_control_raw_loop",
     "sb3_vs_lmdp",
@@ -142,3 +143,12 @@ def test_sb3_vs_lmdp(capsys):
     model = PredictStandIn(ns["ENV_ID"])
     rows = ns["compare"](ns["ENV_ID"], model, episodes=2, seeds=2)
     assert rows["sb3"]["success"]["mean"] == 1.0 and all(model.deterministic)
+
+
+def test_dmc_swingup_video(tmp_path, monkeypatch):
+    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+    out = run_example("dmc_swingup_video", "--out", str(tmp_path))
+    # random control never lifts the pole into the reward's 8 degrees; the LMDP swings up and stays
+    assert out["upright"] >= 100 and 0 <= out["first_upright"] < 150
+    if out["video"] is not None:
+        assert out["video"].stat().st_size > 5_000
