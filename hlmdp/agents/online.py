@@ -49,7 +49,9 @@ boundary is the base boundary, :mod:`hlmdp.hierarchy`); going down, layer ``l``'
 transition at its current state, ``d = u^l - p^l`` over its states ``[T_l | B]``, gives the subtask rewards of
 layer ``l - 1``: ``q_T = max(d_T, 0) / ||d||`` (Eqn 4.6, ``mu = 1/||u - p||``); layer ``l - 1`` then fits its
 library to ``[q̂_B; q_T]`` and its desirability ``[Z w; q̂_B]`` is passed down in turn (the deep agent). With one
-layer this is the online MLMDP of Alg. 2.
+layer this is the online MLMDP of Alg. 2. Where a layer's controlled and passive rows agree (``u = p``, e.g. a
+learned layer at ``z = 1``), ``u - p`` is rounding noise that ``mu = 1/||u - p||`` would scale to unit norm;
+such a state in-paints ``q_T = 0`` (:data:`TAU`).
 
 ``fit``: ``"plain"`` ``min ||[Q; I] w - [q̂_B; q_T]||`` (Eqn 4.7); ``"weighted"`` the boundary rows weighted by
 ``Lambda = (I - M)^{-1} N`` (Eqn 3.6, fit in desirability space: ``min ||[Z; I] w - [Lambda q̂_B; q_T]||``);
@@ -92,6 +94,9 @@ FITS = ("plain", "weighted", "nnls")
 READS = ("entered", "argmax", "soft")
 CONSULTS = ("passive", "every", "controlled")
 HIGHER = ("exact", "learned")
+#: ``||(u - p)_T||`` at or below ``TAU ||p_T||`` is rounding, not a preference: Eqn 4.6's ``mu = 1/||u - p||``
+#: would scale it to unit norm, so such a state in-paints ``q_T = 0`` (as Alg. 2 line 2 starts).
+TAU = 1e-9
 
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
@@ -430,7 +435,12 @@ class OnlineMLMDP(ZLearning):
             diff = (c @ P) * z - np.where(ok.any(axis=1, keepdims=True), bp, 0.0)
             norm = np.linalg.norm(diff, axis=1, keepdims=True)
             k_l = layers[l].lm.n_interior
-            q_T = np.where(norm > 0, np.maximum(diff[:, :k_l], 0.0) / np.where(norm > 0, norm, 1.0), 0.0)
+            # u = p up to rounding (e.g. a learned layer at z = 1): no preference, not rounding scaled to norm 1
+            live = (norm > 0) & (
+                np.linalg.norm(diff[:, :k_l], axis=1, keepdims=True)
+                > TAU * np.linalg.norm(bp[:, :k_l], axis=1, keepdims=True)
+            )
+            q_T = np.where(live, np.maximum(diff[:, :k_l], 0.0) / np.where(live, norm, 1.0), 0.0)
             w0 = self.w[idx] if l == 1 else np.zeros((idx.size, k_l))
             w = self._fit_w(l - 1, q_hat, q_T, w0)
             if l > 1:
