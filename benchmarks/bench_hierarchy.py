@@ -8,17 +8,25 @@ Rows (``python -m benchmarks --only hierarchy``):
 * ``online MLMDP agent-steps/s``: :class:`hlmdp.agents.online.OnlineMLMDP` (four rooms, k = 12, 10 runs,
   TL task, default options) against the flat :class:`hlmdp.agents.ZLearning` with the same runs and seed.
   Ratio = online rate / flat rate (the price of consulting the library; < 1).
+* ``step <agent> R=<R> vs flat`` / ``vs today``: time per agent step (total training time over transitions
+  taken) of the ``fig6_4_continue`` agents (ring of 200, task Q1, continuing episodes, cap 1000), ``R`` runs
+  batched, against flat z-learning on the same runs and seed (ratio = flat / agent: at least 0.5 means at
+  most 2x flat's cost per step) and against today's agent, the frozen copy of the first release's
+  :mod:`benchmarks.frozen_online` (ratio = today / new: the speed-up). Each agent is timed ``repeats``
+  times in turn with the others (median), so load drifts affect them alike.
 """
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
 
+from benchmarks import frozen_online
 from hlmdp.agents import ZLearning
 from hlmdp.agents.online import OnlineMLMDP
-from hlmdp.domains import city, four_rooms
+from hlmdp.domains import city, four_rooms, ring
 from hlmdp.hierarchy import Hierarchy, augment, higher_layer
 
 
@@ -39,6 +47,88 @@ def _rate(agent, q, epochs, max_steps):
     dt = time.perf_counter() - t0
     # agent-steps: transitions actually taken (a goal episode ends early; others run to the cap or a non-goal exit)
     return float(np.minimum(c.steps, max_steps).sum()) / dt
+
+
+def _timed_steps(agent, epochs: int, max_steps: int) -> float:
+    """Seconds per agent step (transition) of ``agent`` over its next ``epochs`` epochs."""
+    steps0, t0 = agent.agent_steps, time.perf_counter()
+    agent.train(epochs, max_steps)
+    return (time.perf_counter() - t0) / (agent.agent_steps - steps0)
+
+
+def _clone(agent):
+    """A copy of ``agent`` with its own estimates and random streams; the LMDP and the layer arrays shared."""
+    shared = [
+        agent.lm,
+        getattr(agent, "hierarchy", None),
+        *getattr(agent, "_ups", []),
+        *getattr(agent, "_libs", []),
+    ]
+    return copy.deepcopy(agent, memo={id(x): x for x in shared if x is not None})
+
+
+def _as_today(agent: OnlineMLMDP, q) -> frozen_online.OnlineMLMDP:
+    """Today's agent in ``agent``'s state (estimates, epoch, random streams): both then take the same steps."""
+    o = agent._opt
+    f = frozen_online.OnlineMLMDP(agent.lm, agent.runs, agent.hierarchy, seed=0, nongoal=agent.nongoal,
+                                  higher=o.higher, weighting=o.weighting, fit=o.fit, read=o.read,
+                                  consult=o.consult)  # fmt: skip
+    f.set_task(q)
+    f.z, f.epoch, f.agent_steps = agent.z.copy(), agent.epoch.copy(), agent.agent_steps
+    f.q_hat, f.q_T, f.w, f.z_hl = np.array(agent.q_hat), agent.q_T.copy(), agent.w.copy(), agent.z_hl.copy()
+    f.consults, f.z_up = agent.consults.copy(), [z.copy() for z in agent.z_up]
+    f.rng.bit_generator.state = agent.rng.bit_generator.state
+    f._rng_hl.bit_generator.state = agent._rng_hl.bit_generator.state
+    return f
+
+
+def step_cost_rows(quick: bool = False, repeats: int = 3) -> list[dict]:
+    """Per-step cost of the hierarchical agents vs flat and vs today's agent (module docstring).
+
+    Two windows of ``epochs`` epochs of task Q1: from the task's start (most exits still unknown, so most
+    boundary entries reveal one and change the caches) and after ``warm`` epochs (learned with the new
+    agent; today's agent is then given the same state). ``repeats`` timings each, interleaved; medians.
+    """
+    n, specs, cap = (40, [(12,), (12, 4)], 300) if quick else (200, [(66,), (66, 22), (66, 22, 7)], 1000)
+    lm = ring(n)
+    deep = Hierarchy.build(lm, list(specs[-1]))
+    hier = {s: Hierarchy(deep.layers[: len(s) + 1], deep.libraries[: len(s)]) for s in specs}
+    q = lm.goal(lm.meta["tasks"]["Q1"])
+    rows = []
+    for R, epochs, warm in ((4, 2, 2),) if quick else ((10, 3, 10), (100, 2, 5)):
+        agents = {"flat": ZLearning(lm, R, seed=0, nongoal="continue")}
+        for s, h in hier.items():
+            for mode in ("exact", "learned"):
+                agents[(s, mode)] = OnlineMLMDP(lm, R, h, seed=0, nongoal="continue", higher=mode)
+        for a in agents.values():
+            a.set_task(q)
+        start = {key: _clone(a) for key, a in agents.items()}
+        for a in agents.values():
+            a.train(warm, cap)
+        times: dict = {}
+        for _ in range(repeats):
+            for key in agents:
+                for window, base in (("start", start[key]), ("warm", agents[key])):
+                    kinds = [("new", base)] + ([("today", base)] if key != "flat" else [])
+                    for kind, src in kinds:
+                        a = _clone(src) if kind == "new" else _as_today(src, q)
+                        times.setdefault((key, window, kind), []).append(_timed_steps(a, epochs, cap))
+        med = {k: float(np.median(v)) for k, v in times.items()}
+        for s in hier:
+            for mode in ("exact", "learned"):
+                for window in ("start", "warm"):
+                    new, today = med[((s, mode), window, "new")], med[((s, mode), window, "today")]
+                    flat = med[("flat", window, "new")]
+                    name = f"step L{'-'.join(map(str, s))} {mode} R={R} {window}"
+                    when = "from task start" if window == "start" else f"after {warm} epochs"
+                    note = f"ring {n}, Q1, continuing, cap {cap}, {epochs} epochs {when}, median of {repeats}"
+                    rows.append({"name": f"{name} vs flat", "value": 1e6 * new, "unit": "us/step",
+                                 "baseline": 1e6 * flat, "ratio": flat / new,
+                                 "note": note + "; target ratio >= 0.5 (at most 2x flat)"})  # fmt: skip
+                    rows.append({"name": f"{name} vs today", "value": 1e6 * new, "unit": "us/step",
+                                 "baseline": 1e6 * today, "ratio": today / new,
+                                 "note": "baseline: today's agent (benchmarks/frozen_online.py)"})  # fmt: skip
+    return rows
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -80,4 +170,4 @@ def run(quick: bool = False) -> list[dict]:
             "note": "four rooms k=12, 10 runs; baseline = flat ZLearning, same runs and seed",
         }
     )
-    return rows
+    return rows + step_cost_rows(quick, repeats=1 if quick else 3)

@@ -1,19 +1,14 @@
 """The online multitask LMDP (Alg. 2, Sec. 4.3) and the deep-hierarchy agent (Sec. 6.5, A.6), batched over runs.
 
-Each run keeps (shapes for ``R`` runs, base layer with ``n_i`` interior / ``n_b`` boundary states and ``k``
-subtasks):
-
-* ``z`` ``(R, n_states)`` — the base estimate ``z^base``, learned by flat z-learning (the parent class);
-* ``q_hat`` ``(R, n_b)`` — the boundary-reward estimate ``q̂_B``: the prior (optimistic ``1``, Alg. 2
-  line 5) until a boundary state is entered, then the observed ``q_B(s')`` (Eqn 4.10);
-* ``q_T`` ``(R, k)`` — the subtask rewards in-painted by the higher layer (Eqn 4.6), ``0`` at task start;
-* ``w`` ``(R, k)`` — library weights refitted whenever ``q̂_B`` or ``q_T`` changes (Eqn 4.7);
-* ``z_hl`` ``(R, n_states)`` — the library estimate: interior ``max(Z w, 0)`` (``Z`` the exact
-  desirabilities of the library tasks, so ``Z w`` is the desirability of the composed task ``Q w``, Eqn 3.2),
-  boundary ``q̂_B`` (by definition ``z_B = q_B``: the agent values an exit by what it knows of it, not by the
-  library's blurred reconstruction ``Q w``, which would pull it into exits it has seen to be non-goals).
-  Decision: the subtask rows of Eqn 4.7 (``Q_T = I``, the one-hot extensions of Sec. 4.2) shape ``w`` only;
-  ``z_hl`` lives on base states.
+Each run keeps the base estimate ``z`` (flat z-learning, the parent class), the boundary-reward estimate
+``q̂_B`` (the prior, optimistic ``1`` by Alg. 2 line 5, until a boundary state is entered, then the observed
+``q_B(s')``, Eqn 4.10), the subtask rewards ``q_T`` in-painted by the higher layer (Eqn 4.6, ``0`` at task
+start), the library weights ``w`` (Eqn 4.7, refitted whenever ``q̂_B`` or ``q_T`` changes) and the library
+estimate ``z_hl``: interior ``max(Z w, 0)`` (``Z`` the exact desirabilities of the library tasks, so ``Z w``
+is the desirability of the composed task ``Q w``, Eqn 3.2), boundary ``q̂_B`` (by definition ``z_B = q_B``:
+the agent values an exit by what it knows of it, not by the library's blurred ``Q w``, which would pull it
+into exits it has seen to be non-goals). Decision: the subtask rows of Eqn 4.7 (``Q_T = I``, the one-hot
+extensions of Sec. 4.2) shape ``w`` only; ``z_hl`` lives on base states.
 
 Next states are drawn from ``u ∝ p * z_eff`` with the effective controller (Eqn 4.8 and the schedule the
 text of Sec. 4.3 describes: the library guides first, the flat estimate takes over as it is learned)::
@@ -25,37 +20,37 @@ text of Sec. 4.3 describes: the library guides first, the flat estimate takes ov
 The ``geometric`` variant follows from one first principle: the controlled policy ``u ∝ p z`` is invariant
 to a global scale of ``z``, so a blend of two estimates should be too. The arithmetic blend is not: the base
 estimate starts at ``z = 1`` everywhere (A.2) while ``z_hl`` is a desirability of order ``q_I^distance``, so
-the larger-magnitude term decides the policy whatever the weight. Blending values ``v = -log z`` linearly
-(``v_eff = (1 - a) v_base + a v_hl``) is scale-free and keeps the narrative's schedule (library first,
-flat at the end). ``z_hl`` is floored at ``1e-300`` so that a state the library rates 0 is not forbidden.
+the larger-magnitude term decides the policy whatever the weight. Blending values ``v = -log z`` linearly is
+scale-free and keeps the narrative's schedule. ``z_hl`` is floored at ``1e-300`` there, so that a state the
+library rates 0 is not forbidden.
 
 **Subtask transitions** (the augmented LMDP of Eqn 4.2, ``P_IT = alpha D``, rows renormalised) take no
-time (Sec. 4.2): at each step a run first decides whether it enters a subtask state; if it does, the higher
-layer is consulted (``q_T`` in-painted, ``w`` refitted, ``z_hl`` recomputed) and the run then makes its
-ordinary move from the same base state under the updated ``z_eff`` (:meth:`OnlineMLMDP.consult`).
-``consult`` says how the subtask entry
-is decided (the thesis leaves it open; under the literal reading with ``q_T = 0`` and controlled dynamics a
-subtask state is never entered):
+time (Sec. 4.2): at each step a run first decides whether it enters a subtask state (``consult``; the thesis
+leaves it open): ``"passive"`` (default) with the passive probability ``sum_t P_IT[s, t] / (1 + sum_t
+P_IT[s, t])``, ``"every"`` at every step, ``"controlled"`` with the controlled probability, subtask state
+``t`` valued at its current ``q_T[t]`` (so with ``q_T = 0`` at task start the higher layer is never
+consulted). If it does, the higher layer is consulted (:meth:`OnlineMLMDP.consult`) and the run then makes
+its ordinary move from the same base state under the updated ``z_eff``.
 
-* ``"passive"`` (default): with the passive probability ``sum_t P_IT[s, t] / (1 + sum_t P_IT[s, t])``;
-* ``"every"``: at every step;
-* ``"controlled"``: with the controlled probability, subtask state ``t`` valued at its current ``q_T[t]``
-  (so with ``q_T = 0`` at task start the higher layer is never consulted and ``z_hl`` is the fit to ``q̂_B``).
+**Consultation** (``read`` = how each layer's current state is read from the one below: ``"entered"``
+(default) drawn from ``P_IT[s] / sum``, ``"argmax"`` its most likely state, ``"soft"`` the belief itself).
+The top layer is solved exactly under ``q̂_B`` (every layer's boundary is the base boundary,
+:mod:`hlmdp.hierarchy`); going down, layer ``l``'s controlled minus passive row at its current state,
+``d = u^l - p^l`` over ``[T_l | B]``, gives the subtask rewards of layer ``l - 1``, ``q_T = max(d_T, 0) /
+||d||`` (Eqn 4.6, ``mu = 1/||u - p||``); layer ``l - 1`` fits its library to ``[q̂_B; q_T]`` and its
+desirability ``[Z w; q̂_B]`` is passed down in turn. With one layer this is Alg. 2. ``fit``: ``"plain"``
+``min ||[Q; I] w - [q̂_B; q_T]||`` (Eqn 4.7); ``"weighted"`` the boundary rows weighted by ``Lambda =
+(I - M)^{-1} N`` (Eqn 3.6: ``min ||[Z; I] w - [Lambda q̂_B; q_T]||``); ``"nnls"`` the plain problem with
+``w >= 0`` (projected gradient, warm-started, ``nnls_iter`` steps).
 
-**Consultation** (``read`` = how the higher layer's current state is read from base state ``s``):
-``"entered"`` (default) the subtask state drawn from ``P_IT[s] / sum``, ``"argmax"`` its most likely one,
-``"soft"`` the belief ``P_IT[s] / sum`` itself. The top layer is solved exactly under ``q̂_B`` (every layer's
-boundary is the base boundary, :mod:`hlmdp.hierarchy`); going down, layer ``l``'s controlled minus passive
-transition at its current state, ``d = u^l - p^l`` over its states ``[T_l | B]``, gives the subtask rewards of
-layer ``l - 1``: ``q_T = max(d_T, 0) / ||d||`` (Eqn 4.6, ``mu = 1/||u - p||``); layer ``l - 1`` then fits its
-library to ``[q̂_B; q_T]`` and its desirability ``[Z w; q̂_B]`` is passed down in turn (the deep agent). With one
-layer this is the online MLMDP of Alg. 2. Where a layer's controlled and passive rows agree (``u = p``, e.g. a
-learned layer at ``z = 1``), ``u - p`` is rounding noise that ``mu = 1/||u - p||`` would scale to unit norm;
-such a state in-paints ``q_T = 0`` (:data:`TAU`).
+**Rounding.** Where a layer's controlled and passive rows agree (``u = p``, e.g. a learned layer at
+``z = 1``), ``u - p`` is rounding noise that ``mu = 1/||u - p||`` would scale to unit norm; such a state
+in-paints ``q_T = 0`` (no preference, as Alg. 2 line 2 starts; :data:`hlmdp.agents._stack.TAU`).
 
-``fit``: ``"plain"`` ``min ||[Q; I] w - [q̂_B; q_T]||`` (Eqn 4.7); ``"weighted"`` the boundary rows weighted by
-``Lambda = (I - M)^{-1} N`` (Eqn 3.6, fit in desirability space: ``min ||[Z; I] w - [Lambda q̂_B; q_T]||``);
-``"nnls"`` the plain problem with ``w >= 0`` (projected gradient, warm-started, ``nnls_iter`` steps).
+**Cost.** What changes only with ``q̂_B`` (the exact top layer's solve and in-painting, the boundary parts
+of every normaliser and fit) is cached per run and updated when a boundary state is revealed
+(:mod:`hlmdp.agents._stack`); ``z_eff`` is formed only at the successors the agent draws from, and
+``z_hl``, a function of ``w`` and ``q̂_B``, is materialised when the attribute is read.
 
 Randomness: the flat learner's stream is the one of :class:`ZLearning` for the same ``seed``; the subtask
 decisions draw from a separate child stream, so with ``library_weight=0`` the base agent's trajectory (and
@@ -67,16 +62,28 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.optimize import nnls
 
+from hlmdp.agents._stack import (
+    Lib,
+    Options,
+    StackCache,
+    Up,
+    as_hierarchy,
+    child_stream,
+    draw_state,
+    fit_dense,
+    in_paint,
+    in_paint_dense,
+    learn_layer,
+)
 from hlmdp.agents.base import Curves, learning_rate, run_sequence
-from hlmdp.agents.zlearning import ZLearning, update_target
-from hlmdp.hierarchy import Hierarchy, Library, higher_layer
+from hlmdp.agents.estimates import expected_episode_steps, geometric_blend, library_estimate
+from hlmdp.agents.zlearning import ZLearning
+from hlmdp.hierarchy import Hierarchy, Library
 from hlmdp.lmdp import LMDP
-from hlmdp.solvers import controlled
-from hlmdp.tasks import task_basis
 
-# Curves, ZLearning, learning_rate and run_sequence are re-exported for callers that import them from here.
+# Curves, ZLearning, learning_rate and run_sequence are re-exported for callers that import them from here;
+# expected_episode_steps, geometric_blend and library_estimate live in hlmdp.agents.estimates.
 __all__ = [
     "Curves",
     "DeepMLMDP",
@@ -88,118 +95,6 @@ __all__ = [
     "library_estimate",
     "run_sequence",
 ]
-
-WEIGHTINGS = ("narrative", "literal", "geometric")
-FITS = ("plain", "weighted", "nnls")
-READS = ("entered", "argmax", "soft")
-CONSULTS = ("passive", "every", "controlled")
-HIGHER = ("exact", "learned")
-#: ``||(u - p)_T||`` at or below ``TAU ||p_T||`` is rounding, not a preference: Eqn 4.6's ``mu = 1/||u - p||``
-#: would scale it to unit norm, so such a state in-paints ``q_T = 0`` (as Alg. 2 line 2 starts).
-TAU = 1e-9
-
-
-def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
-    return value
-
-
-def library_estimate(
-    lm: LMDP, library: Library, q_hat_B: Any, q_T: Any = None, *, fit: str = "plain"
-) -> np.ndarray:
-    """The library estimate ``z_hl`` of one task (Eqn 4.7 then ``z = Z w``).
-
-    Args:
-        lm: the layer the library belongs to.
-        library: its :class:`~hlmdp.hierarchy.Library`.
-        q_hat_B: ``(n_boundary,)`` boundary-reward estimate.
-        q_T: ``(k,)`` subtask rewards, or None to fit the boundary rows only (Eqn 3.3).
-        fit: ``"plain"`` / ``"weighted"`` / ``"nnls"`` as in :class:`OnlineMLMDP`.
-
-    Returns:
-        ``(n_states,)`` ``[max(Z w, 0); q̂_B]``. With the full library (``Library.from_task_basis``) and
-        the true ``q_B`` this is the exact ``z``.
-    """
-    _check_choice("fit", fit, FITS)
-    q = lm.check_task(q_hat_B)
-    if q.ndim != 1:
-        raise ValueError(f"q_hat_B must be one task of shape ({lm.n_boundary},), got {q.shape}")
-    rows_A, rows_b = [library.Q], [q]
-    if fit == "weighted":
-        rows_A, rows_b = [library.Z], [task_basis(lm) @ q]
-    if q_T is not None:
-        q_T = np.asarray(q_T, dtype=np.float64)
-        if q_T.shape != (library.k,):
-            raise ValueError(f"q_T must have shape ({library.k},), got {q_T.shape}")
-        rows_A.append(np.eye(library.k))
-        rows_b.append(q_T)
-    A, b = np.vstack(rows_A), np.concatenate(rows_b)
-    if fit == "nnls":
-        w = nnls(A, b)[0]
-    else:
-        w = np.linalg.lstsq(A, b, rcond=None)[0]
-    return np.concatenate([np.maximum(library.Z @ w, 0.0), q])
-
-
-def geometric_blend(z: np.ndarray, z_lib: np.ndarray, lam: Any) -> np.ndarray:
-    """``z^(1 - lam) * z_lib^lam`` with ``x^0 = 1`` also at ``x = 0`` (so ``0 * log 0`` is 0, not NaN).
-
-    At ``lam = 1`` (the first epoch of the narrative schedule) a boundary the agent has seen to be a non-goal
-    has ``z = 0``; its weight ``1 - lam`` is 0, so the blend there is ``z_lib``, not NaN (a NaN row would
-    silently fall back to passive sampling).
-    """
-    lam = np.asarray(lam, dtype=np.float64)
-    keep = 1.0 - lam
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = np.where(keep == 0, 0.0, keep * np.log(z))
-        b = np.where(lam == 0, 0.0, lam * np.log(z_lib))
-    return np.exp(a + b)
-
-
-class _Layer:
-    """Dense per-layer arrays for the consultation (all small: ``k_l x (k_l + n_b)``)."""
-
-    def __init__(self, lm: LMDP, lib: Library | None, fit: str, has_subtask_rows: bool = True) -> None:
-        self.lm = lm
-        self.P = lm.P[: lm.n_interior].toarray()  # (n_l, n_l + n_b)
-        self.lib = lib
-        if lib is None:  # top layer: solved exactly
-            self.G = task_basis(lm)  # (n_l, n_b)
-            return
-        k = lib.k
-        # rows P_IT[s] / sum: the belief over the next layer's states from a state of this layer
-        self.read = lib.P_IT / lib.P_IT.sum(axis=1, keepdims=True)
-        tot = lib.P_IT.sum(axis=1)
-        self.p_enter = tot / (1.0 + tot)  # passive probability of entering any subtask state
-        self.Lam = task_basis(lm) if fit == "weighted" else None
-        A_B = lib.Z if fit == "weighted" else lib.Q
-        self.A = np.vstack([A_B, np.eye(k)])
-        self.pinv = np.linalg.pinv(self.A)  # (k, rows)
-        self.gram = self.A.T @ self.A
-        self.lip = float(np.linalg.eigvalsh(self.gram).max())
-
-
-_HL_KEY = 0x484C  # spawn key of the subtask-decision stream ("HL")
-
-
-def _child_stream(seed: Any) -> np.random.Generator:
-    """The subtask-decision stream: a child of ``seed`` that never touches (or mutates) the parent's stream.
-
-    int or SeedSequence: the fixed child ``spawn_key + (0x484C,)`` (the same however many agents share the
-    seed); Generator: ``Generator.spawn`` (advances only its spawn counter); None: fresh entropy.
-    """
-    if isinstance(seed, np.random.Generator):
-        return seed.spawn(1)[0]
-    if isinstance(seed, np.random.SeedSequence):
-        return np.random.default_rng(
-            np.random.SeedSequence(
-                seed.entropy, spawn_key=(*seed.spawn_key, _HL_KEY), pool_size=seed.pool_size
-            )
-        )
-    if seed is None:
-        return np.random.default_rng()
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_HL_KEY,)))
 
 
 class OnlineMLMDP(ZLearning):
@@ -247,9 +142,10 @@ class OnlineMLMDP(ZLearning):
       ``z^l`` with the composition ``[Z w; q̂_B]`` from above under the base's ``weighting`` and schedule
       (each layer is to the one above what the base is to layer 1).
 
-    Attributes (besides the parent's ``z``, ``epoch``): ``q_hat``, ``q_T``, ``w``, ``z_hl``, ``consults``
-    (``(runs,)`` number of higher-layer consultations in the current task); with ``higher="learned"``,
-    ``z_up[l - 1]`` ``(runs, k_l)`` the learned interior desirabilities of layer ``l``.
+    Attributes (besides the parent's ``z``, ``epoch``): ``q_hat``, ``q_T``, ``w``, ``z_hl`` (materialised from
+    ``w`` and ``q̂_B`` when read), ``consults`` (``(runs,)`` number of higher-layer consultations in the
+    current task); with ``higher="learned"``, ``z_up[l - 1]`` ``(runs, k_l)`` the learned interior
+    desirabilities of layer ``l``.
     """
 
     def __init__(
@@ -273,125 +169,148 @@ class OnlineMLMDP(ZLearning):
         nongoal: str = "terminate",
         higher: str = "exact",
     ) -> None:
-        self._higher = _check_choice("higher", higher, HIGHER)
-        self._weighting = _check_choice("weighting", weighting, WEIGHTINGS)
-        self._fit = _check_choice("fit", fit, FITS)
-        self._read = _check_choice("read", read, READS)
-        self._consult_mode = _check_choice("consult", consult, CONSULTS)
-        if not (np.isfinite(prior) and 0 <= prior <= 1):
-            raise ValueError(f"prior (initial q̂_B) must lie in [0, 1], got {prior}")
-        if library_weight is not None and not 0 <= library_weight <= 1:
-            raise ValueError(f"library_weight must be None or in [0, 1], got {library_weight}")
-        if isinstance(hierarchy, Library):
-            hierarchy = Hierarchy([lm, higher_layer(lm, hierarchy.P_IT)], [hierarchy])
-        if not isinstance(hierarchy, Hierarchy):
-            raise TypeError(f"hierarchy must be a Hierarchy or a Library, got {type(hierarchy).__name__}")
-        base = hierarchy.layers[0]
-        if (base.n_interior, base.n_boundary) != (lm.n_interior, lm.n_boundary):
-            raise ValueError(
-                f"the hierarchy's base layer has {base.n_interior} interior / {base.n_boundary} boundary states, "
-                f"lm has {lm.n_interior} / {lm.n_boundary}: build the hierarchy on lm"
-            )
-        super().__init__(
-            lm,
-            runs,
-            seed=seed,
-            sampling=sampling,
-            weighted=weighted,
-            alpha0=alpha0,
-            decay=decay,
-            nongoal=nongoal,
+        self._ready = False  # set_task during ZLearning.__init__ sets up only the parent
+        self._opt = Options(
+            weighting, fit, read, consult, higher, float(prior), library_weight, int(nnls_iter)
         )
-        self._prior = float(prior)
-        self._library_weight = library_weight
-        self._nnls_iter = int(nnls_iter)
+        hierarchy = as_hierarchy(lm, hierarchy)
+        super().__init__(
+            lm, runs, seed=seed, sampling=sampling, weighted=weighted, alpha0=alpha0, decay=decay,
+            nongoal=nongoal,
+        )  # fmt: skip
+        self._prior = self._opt.prior
         self.hierarchy = hierarchy
-        self._layers = [
-            _Layer(L, lib, fit) for L, lib in zip(hierarchy.layers[:-1], hierarchy.libraries, strict=True)
+        self._libs = [
+            Lib(L, lib, fit) for L, lib in zip(hierarchy.layers[:-1], hierarchy.libraries, strict=True)
         ]
-        self._layers.append(_Layer(hierarchy.layers[-1], None, fit))
+        depth = hierarchy.depth
+        self._ups = [
+            Up(L, top=j == depth and higher == "exact") for j, L in enumerate(hierarchy.layers[1:], 1)
+        ]
         # Separate stream for subtask decisions: the base trajectory stays the flat agent's under library_weight=0.
-        self._rng_hl = _child_stream(seed)
+        self._rng_hl = child_stream(seed)
         R, k = self.runs, hierarchy.libraries[0].k
         self._q_true = np.zeros(lm.n_boundary)
-        self.q_hat = np.full((R, lm.n_boundary), self._prior)
+        self._Zext = np.vstack(
+            [self._libs[0].Z, np.zeros((lm.n_boundary, k))]
+        )  # z_hl = max(Zext w, 0) + q_ext
+        self._reset_q_hat()
         self.q_T = np.zeros((R, k))
         self.w = np.zeros((R, k))
         self.z_hl = np.zeros((R, lm.n_states))
         self.consults = np.zeros(R, dtype=np.int64)
-        sizes = [L.lm.n_interior for L in self._layers[1:]]
-        self.z_up = [np.ones((R, k_l)) for k_l in sizes] if higher == "learned" else []
+        self.z_up = [np.ones((R, u.k)) for u in self._ups] if higher == "learned" else []
         self._at = [np.full(R, -1, dtype=np.int64) for _ in self.z_up]  # each layer's state this episode
+        self._tables = higher == "exact" and fit != "nnls" and read != "soft"
+        self._cache = StackCache(self._ups, self._libs, R, np.array([self._prior]), tables=self._tables)
+        self._training = False
+        self._ensure_rates(256)
+        self._ready = True
+        if self.q_B is not None:
+            self.set_task(self.q_B)
 
     @property
     def higher(self) -> str:
         """How the layers above the base are valued: ``"exact"`` or ``"learned"``."""
-        return self._higher
+        return self._opt.higher
+
+    @property
+    def z_hl(self) -> np.ndarray:
+        """``(runs, n_states)`` library estimate ``[max(Z w, 0); q̂_B]`` (Eqn 3.2), materialised on access.
+
+        Writing into the returned array changes :meth:`effective_z` until the runs' next refit; training scores
+        successors from ``w`` and ``q̂_B`` directly."""
+        stale = np.flatnonzero(~self._fresh)
+        if stale.size:
+            self._z_hl[stale] = np.hstack([self._libs[0].compose(self.w[stale]), self.q_hat[stale]])
+            self._fresh[stale] = True
+        return self._z_hl
+
+    @z_hl.setter
+    def z_hl(self, value: np.ndarray) -> None:
+        self._z_hl = np.asarray(value, dtype=np.float64)
+        self._fresh = np.ones(self._z_hl.shape[0], dtype=bool)
 
     # ------------------------------------------------------------------------------- task set-up
     def set_task(self, q_B: Any, z0: Any = None) -> None:
         """New task: resets ``z`` (parent), ``q̂_B`` to the prior, ``q_T`` to 0 and refits ``z_hl``."""
         super().set_task(q_B, z0)
+        if not self._ready:
+            return
         self._q_true = self.lm.check_task(q_B)
-        R = self.runs
-        self.q_hat = np.full((R, self.lm.n_boundary), self._prior)
-        self.q_T[:] = 0.0
-        self.w[:] = 0.0
-        self.consults[:] = 0
+        R, k = self.runs, self._libs[0].lib.k
+        self._reset_q_hat()
+        self.q_T = np.zeros((R, k))
+        self.consults = np.zeros(R, dtype=np.int64)
         for z_l, at in zip(self.z_up, self._at, strict=True):
             z_l[:] = 1.0
             at[:] = -1
         everyone = np.arange(R)
-        self.w = self._fit_w(0, self.q_hat, self.q_T, self.w)
-        self.z_hl[everyone] = self._compose(0, self.w, self.q_hat)
+        values = np.append(self._q_true, self._prior)
+        self._cache = StackCache(self._ups, self._libs, R, values, tables=self._tables)
+        self._cache.refresh(everyone, self.q_hat)
+        self.w = self._fit_w(0, everyone, self.q_T, np.zeros((R, k)))
+        self.z_hl = np.zeros((R, self.lm.n_states))
+        self._fresh[:] = False
 
     # ------------------------------------------------------------------------------ the library
-    def _fit_w(self, layer: int, q_hat: np.ndarray, q_T: np.ndarray, w0: np.ndarray) -> np.ndarray:
-        L = self._layers[layer]
-        top = q_hat @ L.Lam.T if self._fit == "weighted" else q_hat
-        b = np.hstack([top, q_T])  # (m, rows)
-        if self._fit != "nnls":
-            return b @ L.pinv.T
-        c = b @ L.A  # (m, k) = A^T b per run
-        w = np.maximum(w0, 0.0)
-        step = 1.0 / L.lip
-        for _ in range(self._nnls_iter):
-            w = np.maximum(w - step * (w @ L.gram - c), 0.0)
-        return w
+    def _fit_w(self, l: int, idx: np.ndarray, q_T: np.ndarray, w0: np.ndarray) -> np.ndarray:
+        """Eqn 4.7 for library ``l`` of runs ``idx`` against ``[q̂_B; q_T]`` (the boundary part cached)."""
+        lib = self._libs[l]
+        if self._opt.fit == "nnls":
+            return lib.fit_nnls(self.q_hat[idx], q_T, w0, self._opt.nnls_iter)
+        return self._cache.wB[l][idx] + q_T @ lib.pinv_T.T
 
-    def _compose(self, layer: int, w: np.ndarray, q_hat: np.ndarray) -> np.ndarray:
-        lib = self._layers[layer].lib
-        return np.hstack([np.maximum(w @ lib.Z.T, 0.0), q_hat])
+    def _reset_q_hat(self) -> None:
+        """``q̂_B`` at the prior, as the boundary block of ``_q_ext`` ``(runs, n_states)`` (interior 0), so that
+        the library estimate at any successor is ``max(Zext w, 0) + q_ext`` (one gather)."""
+        n_i = self.lm.n_interior
+        self._q_ext = np.zeros((self.runs, self.lm.n_states))
+        self._q_ext[:, n_i:] = self._prior
+        self.q_hat = self._q_ext[:, n_i:]
+
+    def _ensure_rates(self, epochs: int) -> None:
+        """Tables over epochs ``0..epochs-1`` of the learning rate (Eqn A.5) and the mixing weight."""
+        if getattr(self, "_rate_tab", np.zeros(0)).size >= epochs:
+            return
+        self._rate_tab = learning_rate(np.arange(epochs), self.alpha0, self.decay)
+        self._lam_tab = 1.0 - self._rate_tab if self._opt.weighting == "literal" else self._rate_tab
+
+    def _rates(self, idx: np.ndarray) -> np.ndarray:
+        """Learning rates (Eqn A.5) of runs ``idx``: the same numbers as :func:`learning_rate`, one gather."""
+        self._ensure_rates(2 * int(self.epoch.max(initial=0)) + 2)
+        return self._rate_tab[self.epoch[idx]]
 
     def _mix_weight(self, runs_idx: np.ndarray) -> np.ndarray:
-        if self._library_weight is not None:
-            return np.full(runs_idx.size, float(self._library_weight))
-        a = learning_rate(self.epoch[runs_idx], self.alpha0, self.decay)
-        return 1.0 - a if self._weighting == "literal" else a
+        if self._opt.library_weight is not None:
+            return np.full(runs_idx.size, float(self._opt.library_weight))
+        return self._lam_tab[self.epoch[runs_idx]]  # covered by _ensure_rates (train, consult)
 
     def effective_z(self, runs_idx: Any = None) -> np.ndarray:
         """``z_eff`` ``(m, n_states)`` of the given runs (all by default) under the current mixing weight."""
         idx = np.arange(self.runs) if runs_idx is None else np.asarray(runs_idx)
+        self._rates(idx)
         lam = self._mix_weight(idx)[:, None]
         return self._blend(self.z[idx], self.z_hl[idx], lam)
 
     def _blend(self, z: np.ndarray, z_lib: np.ndarray, lam: np.ndarray) -> np.ndarray:
-        """``z_eff`` of a learned estimate ``z`` and a library estimate ``z_lib`` (rows) at weights ``lam`` ``(m, 1)``."""
-        if self._weighting == "geometric":
+        """``z_eff`` of a learned estimate ``z`` and a library estimate ``z_lib`` at weights ``lam`` (broadcast)."""
+        if self._opt.weighting == "geometric":
             return geometric_blend(z, np.maximum(z_lib, 1e-300), lam)
         return (1.0 - lam) * z + lam * z_lib
 
-    def _read_state(self, belief: np.ndarray) -> np.ndarray:
-        if self._read == "soft":
-            return belief
-        if self._read == "argmax":
-            t = belief.argmax(axis=1)
-        else:
-            c = np.cumsum(belief, axis=1)
-            t = (self._rng_hl.random(belief.shape[0])[:, None] * c[:, -1:] > c).sum(axis=1)
-            t = np.minimum(t, belief.shape[1] - 1)
-        out = np.zeros_like(belief)
-        out[np.arange(belief.shape[0]), t] = 1.0
+    def _read_layers(self, s: np.ndarray) -> list[np.ndarray]:
+        """Each layer's current state read from base states ``s`` (``read``): state indices per layer for
+        ``"entered"`` / ``"argmax"`` (one uniform per run and layer for ``"entered"``), beliefs for ``"soft"``."""
+        out, cur = [], s
+        for lib in self._libs:
+            if self._opt.read == "soft":
+                cur = lib.read[cur] if cur.ndim == 1 else cur @ lib.read
+            elif self._opt.read == "argmax":
+                cur = lib.amax[cur]
+            else:
+                cur = draw_state(lib.cum[cur], self._rng_hl.random(cur.size))
+            out.append(cur)
         return out
 
     def consult(self, idx: np.ndarray, s: np.ndarray) -> None:
@@ -401,87 +320,94 @@ class OnlineMLMDP(ZLearning):
         down in-paints every lower layer's subtask rewards ``q_T`` (Eqn 4.6) and refits its library weights
         ``w`` (Eqn 4.7); the base layer's fit gives the new library estimate ``z_hl``. Updates ``q_T``,
         ``w``, ``z_hl`` and ``consults`` of those runs in place. The agent calls it whenever a run enters
-        a subtask state (``consult``); calling it directly forces a consultation.
+        a subtask state (``consult``); calling it directly forces a consultation from the current ``q̂_B``,
+        computed from the layers' dense rows (training uses cached sums: the same numbers up to rounding).
 
         Args:
             idx: ``(m,)`` run indices.
             s: ``(m,)`` the runs' base interior states.
         """
-        layers = self._layers
-        depth = len(layers) - 1
-        beliefs = [None, self._read_state(layers[0].read[s])]
-        for l in range(1, depth):
-            beliefs.append(self._read_state(beliefs[l] @ layers[l].read))
-        q_hat = self.q_hat[idx]
+        idx, s = np.asarray(idx), np.asarray(s)
+        self._cache.refresh(idx, self.q_hat)
         if self.z_up:
-            for l in range(1, depth + 1):
-                t = beliefs[l].argmax(axis=1)
-                prev = self._at[l - 1][idx]
-                has = prev >= 0
-                if has.any():
-                    self._learn_layer(l, idx[has], prev[has], t[has])
-                self._at[l - 1][idx] = t
-            z = np.hstack([self.z_up[depth - 1][idx], q_hat])  # learned top-layer desirability
-            lam = self._mix_weight(idx)[:, None]
+            self._rates(idx)
+        self._consult(idx, s, dense=True)
+
+    def _learn_reads(self, idx: np.ndarray, reads: list[np.ndarray]) -> np.ndarray:
+        """Learned layers: the move of every layer to its state just read is a transition (z-learned)."""
+        for j, t in enumerate(reads, start=1):
+            t = t if t.ndim == 1 else t.argmax(axis=1)
+            prev = self._at[j - 1][idx]
+            has = prev >= 0
+            if has.any():
+                self._learn_layer(j, idx[has], prev[has], t[has])
+            self._at[j - 1][idx] = t
+        return self._mix_weight(idx)[:, None]
+
+    def _consult(self, idx: np.ndarray, s: np.ndarray, dense: bool = False) -> None:
+        """:meth:`consult` on caches that are current for runs ``idx`` (``dense``: from the dense rows)."""
+        reads = self._read_layers(s)
+        depth = len(self._ups)
+        dense = dense or self._opt.read == "soft"
+        q_hat = self.q_hat[idx]
+        lam = self._learn_reads(idx, reads) if self.z_up else None
+        if self.z_up:
+            zT = self.z_up[depth - 1][idx]  # learned top-layer desirability
+        elif self._cache.tables and not dense:  # the exact top layer's in-painting and fit, per state
+            tL = reads[depth - 1]
+            q_T, w = self._cache.tab_qT[idx, tL], self._cache.tab_w[idx, tL]
+            zT = self._cache.tab_z[idx, tL] if depth > 1 else None
+            depth -= 1
+        elif dense:
+            zT = q_hat @ self._ups[-1].G.T  # exact top-layer desirability under q̂_B (Sec. 4.2)
         else:
-            z = np.hstack([q_hat @ layers[depth].G.T, q_hat])  # exact top-layer desirability under q̂_B
-        w = None
-        for l in range(depth, 0, -1):
-            P, b = layers[l].P, beliefs[l]
-            Pz = z @ P.T  # (m, k_l): normalisers of u at each higher state
-            ok = Pz > 0
-            c = np.where(ok, b / np.where(ok, Pz, 1.0), 0.0)
-            bp = b @ P
-            diff = (c @ P) * z - np.where(ok.any(axis=1, keepdims=True), bp, 0.0)
-            norm = np.linalg.norm(diff, axis=1, keepdims=True)
-            k_l = layers[l].lm.n_interior
-            # u = p up to rounding (e.g. a learned layer at z = 1): no preference, not rounding scaled to norm 1
-            live = (norm > 0) & (
-                np.linalg.norm(diff[:, :k_l], axis=1, keepdims=True)
-                > TAU * np.linalg.norm(bp[:, :k_l], axis=1, keepdims=True)
-            )
-            q_T = np.where(live, np.maximum(diff[:, :k_l], 0.0) / np.where(live, norm, 1.0), 0.0)
-            w0 = self.w[idx] if l == 1 else np.zeros((idx.size, k_l))
-            w = self._fit_w(l - 1, q_hat, q_T, w0)
-            if l > 1:
-                z = self._compose(l - 1, w, q_hat)
+            zT = self._cache.top[idx]  # the same, cached per q̂_B
+        for j in range(depth, 0, -1):
+            up, lib, t = self._ups[j - 1], self._libs[j - 1], reads[j - 1]
+            w0 = self.w[idx] if j == 1 else np.zeros((idx.size, up.k))
+            if dense:
+                b = t if t.ndim == 2 else np.eye(up.k)[t]
+                q_T = in_paint_dense(up, np.hstack([zT, q_hat]), b)
+                w = (
+                    lib.fit_nnls(q_hat, q_T, w0, self._opt.nnls_iter)
+                    if self._opt.fit == "nnls"
+                    else fit_dense(lib, q_hat, q_T)
+                )
+            else:
+                q_T = in_paint(up, self._cache, j - 1, idx, t, zT, self.q_hat)
+                w = self._fit_w(j - 1, idx, q_T, w0)
+            if j > 1:
+                zT = np.maximum(w @ lib.lib.Z.T, 0.0) if dense else lib.compose(w)
                 if self.z_up:
-                    z = self._blend(np.hstack([self.z_up[l - 2][idx], q_hat]), z, lam)
+                    zT = self._blend(self.z_up[j - 2][idx], zT, lam)
         self.q_T[idx] = q_T
         self.w[idx] = w
-        self.z_hl[idx] = self._compose(0, w, q_hat)
+        self._fresh[idx] = False
         self.consults[idx] += 1
 
     def _learn_layer(self, l: int, r: np.ndarray, t: np.ndarray, t_next: np.ndarray) -> None:
-        """z-learning (Eqn 2.14) of layer ``l``'s estimate on transitions ``t -> t_next`` of runs ``r``.
-
-        ``t`` interior states of layer ``l``; ``t_next`` indices into its states ``[T_l | B]``. The importance
-        weight is ``p^l / u^l`` with ``u^l ∝ p^l z^l`` (:func:`~hlmdp.agents.zlearning.update_target`).
-        """
-        L = self._layers[l]
-        z_l = self.z_up[l - 1]
-        z_full = np.hstack([z_l[r], self.q_hat[r]])  # (m, k_l + n_b)
-        P = L.P[t]  # (m, k_l + n_b)
-        z_next = z_full[np.arange(r.size), t_next]
-        target = update_target(
-            P,
-            z_full,
-            z_next,
-            L.lm.q_I[t],
-            t_next,
-            sampling=self.sampling,
-            weighted=self.weighted,
-            z_samp_next=z_next,
-        )
-        a = learning_rate(self.epoch[r], self.alpha0, self.decay)
-        z_l[r, t] += a * (target - z_l[r, t])
+        """z-learning (Eqn 2.14) of layer ``l``'s estimate on transitions ``t -> t_next`` of runs ``r``."""
+        weighted = self.sampling == "controlled" and self.weighted
+        learn_layer(self._ups[l - 1], self.z_up[l - 1], self._cache.nb[l - 1], self.q_hat, r, t, t_next,
+                    self._rates(r), weighted=weighted)  # fmt: skip
 
     def train(self, epochs: int, max_steps: int, *, quiet: bool = True, overlap: bool = False) -> Curves:
         """As :meth:`ZLearning.train`; ``overlap=True`` is refused with ``higher="learned"`` (the higher
         layers' transitions are tracked per episode)."""
         if overlap and self.z_up:
             raise ValueError("overlap=True is not supported with higher='learned'; use overlap=False")
-        return super().train(epochs, max_steps, quiet=quiet, overlap=overlap)
+        if self.has_task:  # q̂_B may have been written from outside since the last call
+            if self.q_hat.base is not self._q_ext or self._q_ext.shape[0] != self.q_hat.shape[0]:
+                q = np.array(self.q_hat, dtype=np.float64)
+                self._reset_q_hat()
+                self.q_hat[:] = q
+            self._cache.refresh(np.arange(self.runs), self.q_hat)
+        self._ensure_rates(int(self.epoch.max(initial=0)) + epochs + 1)
+        self._training = True
+        try:
+            return super().train(epochs, max_steps, quiet=quiet, overlap=overlap)
+        finally:
+            self._training = False
 
     def _episode(self, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
         for at in self._at:  # every layer starts the episode nowhere: its first state is read at a consult
@@ -494,13 +420,13 @@ class OnlineMLMDP(ZLearning):
         return np.ones(states.size, dtype=bool)
 
     def _enter_passive(self, states: np.ndarray, runs_idx: np.ndarray) -> np.ndarray:
-        return self._rng_hl.random(states.size) < self._layers[0].p_enter[states]
+        return self._rng_hl.random(states.size) < self._libs[0].p_enter[states]
 
     def _enter_controlled(self, states: np.ndarray, runs_idx: np.ndarray) -> np.ndarray:
         z_eff = self.effective_z(runs_idx)
         P = self.lm.P[states]  # (m, n_states) sparse
         base = np.asarray(P.multiply(z_eff).sum(axis=1)).ravel()
-        sub = (self._layers[0].lib.P_IT[states] * self.q_T[runs_idx]).sum(axis=1)
+        sub = (self._libs[0].lib.P_IT[states] * self.q_T[runs_idx]).sum(axis=1)
         tot = base + sub
         p = np.where(tot > 0, sub / np.where(tot > 0, tot, 1.0), 0.0)
         return self._rng_hl.random(states.size) < p
@@ -509,10 +435,24 @@ class OnlineMLMDP(ZLearning):
 
     def sampling_z(self, states: np.ndarray, runs_idx: np.ndarray) -> np.ndarray:
         """``z_eff`` of the runs after consulting the higher layer for those entering a subtask state."""
-        go = self._ENTRY_RULES[self._consult_mode](self, states, runs_idx)
+        go = self._ENTRY_RULES[self._opt.consult](self, states, runs_idx)
         if go.any():
             self.consult(runs_idx[go], states[go])
         return self.effective_z(runs_idx)
+
+    def _successor_z(self, s: np.ndarray, idx: np.ndarray, nb: np.ndarray, row: np.ndarray) -> np.ndarray:
+        """:meth:`sampling_z` at the successors ``nb`` ``(K, m)`` only: the blend of Eqn 4.8 is elementwise."""
+        go = self._ENTRY_RULES[self._opt.consult](self, s, idx)
+        if go.any():
+            self._consult(idx[go], s[go])
+        return self._score(idx, nb, row)
+
+    def _score(self, idx: np.ndarray, nb: np.ndarray, row: np.ndarray) -> np.ndarray:
+        """``z_eff`` of runs ``idx`` at states ``nb`` ``(K, m)`` (``row = idx * n_states``), from ``w``, ``q̂_B``."""
+        at = row + nb
+        z_lib = np.maximum(np.einsum("kmj,mj->km", self._Zext[nb], self.w[idx]), 0.0)
+        z_lib += self._q_ext.reshape(-1)[at]  # boundary successors: q̂_B (interior: + 0)
+        return self._blend(self.z.reshape(-1)[at], z_lib, self._mix_weight(idx)[None, :])
 
     def on_transition(
         self, runs_idx: np.ndarray, s: np.ndarray, s_next: np.ndarray, alpha: np.ndarray
@@ -523,41 +463,20 @@ class OnlineMLMDP(ZLearning):
             return
         r, b = runs_idx[hit], s_next[hit] - n_i
         self.q_hat[r, b] = self._q_true[b]  # Eqn 4.10
+        if self._training:  # only this method writes q̂_B while training: add the change to the caches
+            self._cache.update(r, b, self._q_true[b])
+        else:
+            changed = self._cache.stale(r, self.q_hat)
+            if changed.size:
+                self._cache.refresh(changed, self.q_hat)
         for l, at in enumerate(self._at, start=1):  # a base exit is a transition of every learned layer
             prev = at[r]
             has = prev >= 0
             if has.any():
-                self._learn_layer(l, r[has], prev[has], self._layers[l].lm.n_interior + b[has])
-        self.w[r] = self._fit_w(0, self.q_hat[r], self.q_T[r], self.w[r])
-        self.z_hl[r] = self._compose(0, self.w[r], self.q_hat[r])
+                self._learn_layer(l, r[has], prev[has], self._ups[l - 1].k + b[has])
+        self.w[r] = self._fit_w(0, r, self.q_T[r], self.w[r])
+        self._fresh[r] = False
 
 
 #: The deep agent is the same execution model on a hierarchy of depth > 1 (preferences passed down layer by layer).
 DeepMLMDP = OnlineMLMDP
-
-
-def expected_episode_steps(lm: LMDP, z: Any, q_B: Any, max_steps: int) -> dict:
-    """Expected episode length of the controller ``u ∝ p z`` under the experiments' metric.
-
-    Starts uniform over interior states; an episode ending in a goal boundary (``q_B > 0``) after ``t``
-    steps counts ``t``; a non-goal boundary or no boundary within ``max_steps`` counts ``max_steps``
-    (appendix A.4). Exact (distribution propagated ``max_steps`` times), no sampling.
-
-    Returns:
-        dict with ``mean_steps`` and ``p_goal`` (probability of reaching a goal within ``max_steps``).
-    """
-    q_B = lm.check_task(q_B)
-    U = controlled(lm.P, np.asarray(z, dtype=np.float64)).tocsr()
-    n_i = lm.n_interior
-    U_II, U_IB = U[:n_i, :n_i].T.tocsr(), U[:n_i, n_i:].T.tocsr()
-    goal = q_B > 0
-    d = np.full(n_i, 1.0 / n_i)
-    total, p_goal = 0.0, 0.0
-    for t in range(1, max_steps + 1):
-        exits = U_IB @ d
-        g = exits[goal].sum()
-        total += t * g + max_steps * exits[~goal].sum()
-        p_goal += g
-        d = U_II @ d
-    total += max_steps * d.sum()
-    return {"mean_steps": float(total), "p_goal": float(p_goal)}

@@ -205,6 +205,14 @@ class ZLearning(BatchedLearner):
         """
         return self.z[runs_idx]
 
+    def _successor_z(self, s: np.ndarray, idx: np.ndarray, nb: np.ndarray, row: np.ndarray) -> np.ndarray:
+        """``(K, m)`` sampling desirability of the successors ``nb`` ``(K, m)`` of states ``s`` for runs ``idx``
+        (``row = idx * n_states``): :meth:`sampling_z` read at the successors. A subclass that can score the
+        successors without a full ``(m, n_states)`` row overrides this."""
+        if type(self).sampling_z is ZLearning.sampling_z:
+            return self.z.reshape(-1)[row + nb]
+        return np.take_along_axis(self.sampling_z(s, idx), nb.T, axis=1).T
+
     def on_transition(
         self, runs_idx: np.ndarray, s: np.ndarray, s_next: np.ndarray, alpha: np.ndarray
     ) -> None:
@@ -245,10 +253,7 @@ class ZLearning(BatchedLearner):
         pr = np.take(probT, s, axis=1)
         row = idx * n
         if controlled:
-            if type(self).sampling_z is ZLearning.sampling_z:
-                zsamp = zf[row + nb]
-            else:
-                zsamp = np.take_along_axis(self.sampling_z(s, idx), nb.T, axis=1).T
+            zsamp = self._successor_z(s, idx, nb, row)
             w = pr * zsamp
         else:
             zsamp, w = pr, pr
