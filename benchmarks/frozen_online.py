@@ -1,6 +1,7 @@
 """FROZEN COPY (benchmarks only) of ``hlmdp/agents/online.py`` as of main 93f0444, before the cached,
 successor-only consultation: the "today" side of ``bench_hierarchy``'s per-step rows. Do not edit or import
-from the package; it is kept verbatim (imports aside) so that the ratio compares against the old code.
+from the package; it is kept verbatim (imports aside) so that the ratio compares against the old code
+(merged with main: ``train`` without ``quiet``, which main removed).
 
 The online multitask LMDP (Alg. 2, Sec. 4.3) and the deep-hierarchy agent (Sec. 6.5, A.6), batched over runs.
 
@@ -470,12 +471,12 @@ class OnlineMLMDP(ZLearning):
         a = learning_rate(self.epoch[r], self.alpha0, self.decay)
         z_l[r, t] += a * (target - z_l[r, t])
 
-    def train(self, epochs: int, max_steps: int, *, quiet: bool = True, overlap: bool = False) -> Curves:
+    def train(self, epochs: int, max_steps: int, *, overlap: bool = False) -> Curves:
         """As :meth:`ZLearning.train`; ``overlap=True`` is refused with ``higher="learned"`` (the higher
         layers' transitions are tracked per episode)."""
         if overlap and self.z_up:
             raise ValueError("overlap=True is not supported with higher='learned'; use overlap=False")
-        return super().train(epochs, max_steps, quiet=quiet, overlap=overlap)
+        return super().train(epochs, max_steps, overlap=overlap)
 
     def _episode(self, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
         for at in self._at:  # every layer starts the episode nowhere: its first state is read at a consult

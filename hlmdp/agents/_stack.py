@@ -27,7 +27,6 @@ costs a few operations on ``(runs, k_j)`` arrays per layer, not on ``(runs, n_st
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -51,7 +50,7 @@ CONSULTS = ("passive", "every", "controlled")
 HIGHER = ("exact", "learned")
 
 
-def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+def check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
     """``value`` if it is one of ``choices``, else a ``ValueError`` naming ``name`` and the choices."""
     if value not in choices:
         raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
@@ -378,7 +377,7 @@ def learn_layer(
 _HL_KEY = 0x484C  # spawn key of the subtask-decision stream ("HL")
 
 
-def child_stream(seed: Any) -> np.random.Generator:
+def child_stream(seed: int | np.random.SeedSequence | np.random.Generator | None) -> np.random.Generator:
     """The subtask-decision stream: a child of ``seed`` that never touches (or mutates) the parent's stream.
 
     int or SeedSequence: the fixed child ``spawn_key + (0x484C,)`` (the same however many agents share the

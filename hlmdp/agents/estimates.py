@@ -8,9 +8,8 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import nnls
 
 from hlmdp.agents._stack import FITS, check_choice
@@ -23,7 +22,7 @@ __all__ = ["expected_episode_steps", "geometric_blend", "library_estimate"]
 
 
 def library_estimate(
-    lm: LMDP, library: Library, q_hat_B: Any, q_T: Any = None, *, fit: str = "plain"
+    lm: LMDP, library: Library, q_hat_B: ArrayLike, q_T: ArrayLike | None = None, *, fit: str = "plain"
 ) -> np.ndarray:
     """The library estimate ``z_hl`` of one task (Eqn 4.7 then ``z = Z w``).
 
@@ -59,7 +58,7 @@ def library_estimate(
     return np.concatenate([np.maximum(library.Z @ w, 0.0), q])
 
 
-def geometric_blend(z: np.ndarray, z_lib: np.ndarray, lam: Any) -> np.ndarray:
+def geometric_blend(z: np.ndarray, z_lib: np.ndarray, lam: ArrayLike) -> np.ndarray:
     """``z^(1 - lam) * z_lib^lam`` with ``x^0 = 1`` also at ``x = 0`` (so ``0 * log 0`` is 0, not NaN).
 
     At ``lam = 1`` (the first epoch of the narrative schedule) a boundary the agent has seen to be a non-goal
@@ -74,7 +73,7 @@ def geometric_blend(z: np.ndarray, z_lib: np.ndarray, lam: Any) -> np.ndarray:
     return np.exp(a + b)
 
 
-def expected_episode_steps(lm: LMDP, z: Any, q_B: Any, max_steps: int) -> dict:
+def expected_episode_steps(lm: LMDP, z: ArrayLike, q_B: ArrayLike, max_steps: int) -> dict:
     """Expected episode length of the controller ``u ∝ p z`` under the experiments' metric.
 
     Starts uniform over interior states; an episode ending in a goal boundary (``q_B > 0``) after ``t``

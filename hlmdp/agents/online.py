@@ -59,9 +59,8 @@ curve) is exactly the flat agent's.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hlmdp.agents._stack import (
     Lib,
@@ -76,25 +75,13 @@ from hlmdp.agents._stack import (
     in_paint_dense,
     learn_layer,
 )
-from hlmdp.agents.base import Curves, learning_rate, run_sequence
+from hlmdp.agents.base import Curves, learning_rate
 from hlmdp.agents.estimates import expected_episode_steps, geometric_blend, library_estimate
 from hlmdp.agents.zlearning import ZLearning
 from hlmdp.hierarchy import Hierarchy, Library
 from hlmdp.lmdp import LMDP
 
-# Curves, ZLearning, learning_rate and run_sequence are re-exported for callers that import them from here;
-# expected_episode_steps, geometric_blend and library_estimate live in hlmdp.agents.estimates.
-__all__ = [
-    "Curves",
-    "DeepMLMDP",
-    "OnlineMLMDP",
-    "ZLearning",
-    "expected_episode_steps",
-    "geometric_blend",
-    "learning_rate",
-    "library_estimate",
-    "run_sequence",
-]
+__all__ = ["DeepMLMDP", "OnlineMLMDP", "expected_episode_steps", "geometric_blend", "library_estimate"]
 
 
 class OnlineMLMDP(ZLearning):
@@ -154,7 +141,7 @@ class OnlineMLMDP(ZLearning):
         runs: int,
         hierarchy: Hierarchy | Library,
         *,
-        seed: Any = None,
+        seed: int | np.random.SeedSequence | np.random.Generator | None = None,
         sampling: str = "controlled",
         weighted: bool = True,
         alpha0: float = 1.0,
@@ -232,7 +219,7 @@ class OnlineMLMDP(ZLearning):
         self._fresh = np.ones(self._z_hl.shape[0], dtype=bool)
 
     # ------------------------------------------------------------------------------- task set-up
-    def set_task(self, q_B: Any, z0: Any = None) -> None:
+    def set_task(self, q_B: ArrayLike, z0: ArrayLike | None = None) -> None:
         """New task: resets ``z`` (parent), ``q̂_B`` to the prior, ``q_T`` to 0 and refits ``z_hl``."""
         super().set_task(q_B, z0)
         if not self._ready:
@@ -286,7 +273,7 @@ class OnlineMLMDP(ZLearning):
             return np.full(runs_idx.size, float(self._opt.library_weight))
         return self._lam_tab[self.epoch[runs_idx]]  # covered by _ensure_rates (train, consult)
 
-    def effective_z(self, runs_idx: Any = None) -> np.ndarray:
+    def effective_z(self, runs_idx: ArrayLike | None = None) -> np.ndarray:
         """``z_eff`` ``(m, n_states)`` of the given runs (all by default) under the current mixing weight."""
         idx = np.arange(self.runs) if runs_idx is None else np.asarray(runs_idx)
         self._rates(idx)
@@ -391,7 +378,7 @@ class OnlineMLMDP(ZLearning):
         learn_layer(self._ups[l - 1], self.z_up[l - 1], self._cache.nb[l - 1], self.q_hat, r, t, t_next,
                     self._rates(r), weighted=weighted)  # fmt: skip
 
-    def train(self, epochs: int, max_steps: int, *, quiet: bool = True, overlap: bool = False) -> Curves:
+    def train(self, epochs: int, max_steps: int, *, overlap: bool = False) -> Curves:
         """As :meth:`ZLearning.train`; ``overlap=True`` is refused with ``higher="learned"`` (the higher
         layers' transitions are tracked per episode)."""
         if overlap and self.z_up:
@@ -405,7 +392,7 @@ class OnlineMLMDP(ZLearning):
         self._ensure_rates(int(self.epoch.max(initial=0)) + epochs + 1)
         self._training = True
         try:
-            return super().train(epochs, max_steps, quiet=quiet, overlap=overlap)
+            return super().train(epochs, max_steps, overlap=overlap)
         finally:
             self._training = False
 

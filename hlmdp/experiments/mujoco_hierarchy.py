@@ -33,12 +33,15 @@ from typing import Any, Literal
 import numpy as np
 
 from hlmdp.agents import ZLearning
-from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate, run_sequence
+from hlmdp.agents.base import run_sequence
+from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps, library_estimate
+from hlmdp.desirability import Desirability
 from hlmdp.experiment import Config, Experiment, Settings
 from hlmdp.experiments.common import plot_curve, pyplot, step_summary, task_boundaries
 from hlmdp.hierarchy import Hierarchy, heuristic_sizes
 from hlmdp.mujoco.discretise import discretise
 from hlmdp.mujoco.execute import execute, random_starts
+from hlmdp.mujoco.executors import ExecutorOptions
 from hlmdp.mujoco.render import heatmap_png, workspace_png
 from hlmdp.mujoco.scenes import TargetRegion
 from hlmdp.utils import progress
@@ -122,7 +125,7 @@ def regions(targets):
     ]
 
 
-def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
+def build_hierarchies(lm, specs: list) -> tuple[dict, dict]:
     """One :class:`Hierarchy` per layer-size list (``"heuristic"`` resolved); prefixes share layers.
 
     Returns ``({tuple(sizes): Hierarchy}, {name: build seconds})``; the deepest lists are built first so that
@@ -130,9 +133,7 @@ def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
     """
     resolved = [heuristic_sizes(lm.n_interior) if s == "heuristic" else [int(k) for k in s] for s in specs]
     out, secs = {}, {}
-    for sizes in progress(
-        sorted(resolved, key=len, reverse=True), total=len(resolved), desc="NMF", quiet=quiet
-    ):
+    for sizes in progress(sorted(resolved, key=len, reverse=True), total=len(resolved), desc="NMF"):
         t = tuple(sizes)
         if t in out:
             continue
@@ -147,13 +148,11 @@ def build_hierarchies(lm, specs: list, *, quiet: bool) -> tuple[dict, dict]:
     return out, secs
 
 
-def run_graph(
-    gcfg: GraphSettings, cfg: MujocoHierarchyConfig, seeds: list[int], *, quiet: bool
-) -> tuple[dict, object, dict]:
+def run_graph(gcfg: GraphSettings, cfg: MujocoHierarchyConfig, seeds: list[int]) -> tuple[dict, object, dict]:
     """All agents on one scene's graph; returns (results, graph, {name: run 0's final z_eff of the last task})."""
 
     t0 = time.perf_counter()
-    graph = discretise(gcfg.scene, quiet=quiet, **gcfg.overrides)
+    graph = discretise(gcfg.scene, **gcfg.overrides)
     load_s = time.perf_counter() - t0
     lm = graph.lmdp
     regs = regions(cfg.targets)
@@ -162,13 +161,13 @@ def run_graph(
     specs = [[k] for k in gcfg.ks] + [gcfg.deep]
     if gcfg.subtask_k:
         specs.append([gcfg.subtask_k])  # the drawn library, also when no agent uses it
-    hier, nmf_s = build_hierarchies(lm, specs, quiet=quiet)
+    hier, nmf_s = build_hierarchies(lm, specs)
     ss = np.random.SeedSequence(seeds)
     R, E, T = len(seeds), cfg.epochs, cfg.max_steps
     agents, final, library_steps = {}, {}, {}
     t = time.perf_counter()
     flat = ZLearning(lm, R, seed=ss)
-    c = run_sequence(flat, tasks, E, T, quiet=quiet, desc=f"{gcfg.scene} flat")
+    c = run_sequence(flat, tasks, E, T, desc=f"{gcfg.scene} flat")
     agents["flat"] = _timed(c, E, t) | diagnostics(flat, tasks[-1])
     final["flat"] = flat.z[0].copy()
     order = [(k,) for k in gcfg.ks]
@@ -185,7 +184,7 @@ def run_graph(
             name = base if weighting == "narrative" else f"{base}_{weighting}"
             t = time.perf_counter()
             agent = OnlineMLMDP(lm, R, h, seed=ss, weighting=weighting)
-            c = run_sequence(agent, tasks, E, T, quiet=quiet, desc=f"{gcfg.scene} {name}")
+            c = run_sequence(agent, tasks, E, T, desc=f"{gcfg.scene} {name}")
             agents[name] = _timed(c, E, t) | {"sizes": list(sizes)}
             final[name] = agent.effective_z(np.arange(1))[0]  # run 0's final controller (before the probe)
             agents[name] |= diagnostics(agent, tasks[-1], probes=cfg.probes, seed=seeds[0])
@@ -238,22 +237,27 @@ def execute_final(graph, final: dict, cfg: MujocoHierarchyConfig, seed: int) -> 
     s_start, *s_ex = ss.spawn(len(zs) + 2)
     starts = random_starts(graph, ex.episodes, exclude=region, seed=np.random.default_rng(s_start))
     out = {"executor": ex.executor, "episodes": ex.episodes, "task": region.label}
-    kw = dict(K=ex.K, max_steps=ex.max_steps, quiet=True)
+    options = ExecutorOptions(ex.executor, n_candidates=ex.K)
     for i, (name, z) in enumerate(zs.items()):
         t = time.perf_counter()
-        ep = execute(graph, z, region, starts, ex.executor, seed=np.random.default_rng(s_ex[i]), **kw)
+        task = Desirability.from_z(lm, z)
+        ep = execute(
+            graph, task, region, starts, options, seed=np.random.default_rng(s_ex[i]), max_steps=ex.max_steps
+        )
         out[name] = ep.metrics() | {"seconds_wall": time.perf_counter() - t}
     t = time.perf_counter()
-    ep = execute(graph, None, region, starts, "random", seed=np.random.default_rng(s_ex[-1]), **kw)
+    ep = execute(
+        graph, None, region, starts, "random", seed=np.random.default_rng(s_ex[-1]), max_steps=ex.max_steps
+    )
     out["random"] = ep.metrics() | {"seconds_wall": time.perf_counter() - t}
     return out
 
 
-def run(config: MujocoHierarchyConfig, seeds, *, quiet):
+def run(config: MujocoHierarchyConfig, seeds):
     t_all = time.perf_counter()
     out = {"graphs": {}}
     for key, gcfg in config.graphs.items():
-        res, graph, final = run_graph(gcfg, config, seeds, quiet=quiet)
+        res, graph, final = run_graph(gcfg, config, seeds)
         if config.execute and key == config.execute.graph:
             res["execute"] = execute_final(graph, final, config, seeds[0])
         out["graphs"][key] = res
@@ -271,7 +275,7 @@ def _subtask_image(record: dict, key: str, which: str):
     import matplotlib.image as mpimg  # heavy, and needed only to draw
 
     g = record["config"]["graphs"][key]
-    graph = discretise(g["scene"], quiet=True, **g.get("overrides", {}))
+    graph = discretise(g["scene"], **g.get("overrides", {}))
     sub = record["results"]["graphs"][key]["subtasks"]
     labels = np.asarray(sub["labels"], dtype=np.float64)
     with tempfile.TemporaryDirectory() as d:
