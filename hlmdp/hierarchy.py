@@ -32,9 +32,9 @@ import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike
 
 from hlmdp.lmdp import LMDP
-from hlmdp.solvers import ConvergenceWarning
+from hlmdp.solvers import ConvergenceWarning, UnderflowWarning
 from hlmdp.subtasks import SubtaskNMF, gavish_donoho_rank
-from hlmdp.tasks import implied_boundary_reward, task_basis
+from hlmdp.tasks import implied_boundary_reward, region_partition, task_basis
 
 __all__ = [
     "Hierarchy",
@@ -278,6 +278,16 @@ def _spectrum_size(layer: int, cur: LMDP, Z: np.ndarray) -> int | None:
     return k if 2 <= k < cur.n_interior else None
 
 
+def _region_tasks(base: LMDP, k: int, seed: int) -> np.ndarray:
+    """``(n_boundary, k)`` 0/1 tasks: the shadow boundaries of ``k`` connected regions of the base."""
+    if not base.has_shadow_boundaries:
+        raise ValueError(f"library='regions' needs shadow boundaries (appendix A.1); {base.name} has none")
+    labels = region_partition(base, k, seed=seed).labels
+    Q = np.zeros((base.n_boundary, k))
+    Q[np.arange(base.n_interior), labels] = 1.0
+    return Q
+
+
 # ----------------------------------------------------------------------------------- hierarchy
 @dataclass(frozen=True)
 class Library:
@@ -332,6 +342,43 @@ class Library:
         return cls(D=D, W=W, Q=Q, Z=Z, P_IT=P_IT)
 
     @classmethod
+    def from_regions(cls, lm: LMDP, Q: ArrayLike, *, alpha: float = 1.0) -> Library:
+        """Library of region tasks: subtask ``j`` is "exit anywhere in region ``j``", no factorisation.
+
+        Args:
+            lm: the layer.
+            Q: ``(n_boundary, k)`` non-negative boundary rewards, one task per column (e.g. the 0/1
+                membership of ``k`` regions of the base boundary, :meth:`Hierarchy.build`).
+            alpha: ``P_IT = alpha * D``.
+
+        The tasks' exact desirabilities ``Z = (I - M)^{-1} N Q`` (one solve with ``k`` right-hand sides)
+        are the factor itself: ``D = Z`` with columns scaled to maximum 1 (``Q`` scaled alike, so ``Z w``
+        stays the desirability of ``Q w``, Eqn 3.2). The NMF of Sec. 5.4 applied to the region-task basis
+        ``Z R`` (:meth:`hlmdp.tasks.TaskBasis.from_regions`) at rank ``k`` = the number of regions has this
+        ``Z R`` as an exact factorisation. Entries below the smallest float (far from a region on a large
+        graph, :class:`~hlmdp.solvers.UnderflowWarning`) are 0: no subtask link there.
+        """
+        Q = np.array(Q, dtype=np.float64)
+        if Q.ndim != 2 or Q.shape[0] != lm.n_boundary or Q.shape[1] < 1:
+            raise ValueError(f"Q must have shape (n_boundary={lm.n_boundary}, k >= 1), got {Q.shape}")
+        if not np.all(np.isfinite(Q)) or np.any(Q < 0):
+            raise ValueError("Q must be finite and non-negative (boundary rewards q = exp(r))")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnderflowWarning)
+            Z = lm.solve(np.minimum(Q, 1.0), on_underflow="warn")[: lm.n_interior]
+        scale = Z.max(axis=0)
+        if np.any(scale <= 0):
+            raise ValueError(f"region task {int(np.argmin(scale))} has no reachable goal in {lm.name}")
+        D = Z / scale
+        Q = np.minimum(Q, 1.0) / scale
+        W = np.zeros((D.shape[1], lm.n_boundary))
+        for a in (D, W, Q):
+            a.setflags(write=False)
+        P_IT = alpha * D
+        P_IT.setflags(write=False)
+        return cls(D=D, W=W, Q=Q, Z=D, P_IT=P_IT)
+
+    @classmethod
     def from_task_basis(cls, lm: LMDP, *, alpha: float = 1.0) -> Library:
         """The full library: one subtask per boundary state (``Q = I``, ``Z`` the task basis)."""
         Z = task_basis(lm)
@@ -375,6 +422,8 @@ class Hierarchy:
         *,
         alpha: float = 1.0,
         cost: str | float = "constant",
+        library: str = "nmf",
+        seed: int = 0,
     ) -> Hierarchy:
         """Recursive construction of Sec. 6.3 / Fig 6.1.
 
@@ -385,20 +434,37 @@ class Hierarchy:
                 basis, recursing while the rank compresses the layer and is at least 2).
             alpha: ``P_IT = alpha * D`` at every layer (A.5/A.6: 1).
             cost: higher-layer interior cost, see :func:`higher_layer`.
+            library: ``"nmf"`` (default, Sec. 6.3: the NMF of each layer's task basis, appendix A.3's
+                settings) or ``"regions"``: layer ``l``'s ``k`` subtasks are the region tasks of ``k``
+                connected regions of the base (:func:`hlmdp.tasks.region_partition` with ``seed``; every
+                layer's boundary is the base boundary), :meth:`Library.from_regions`. No task basis and no
+                NMF: one solve with ``k`` right-hand sides per layer, for graphs where the ``n x n`` basis
+                and its NMF are out of reach (the NMF of a ring of 1800 at rank 600 takes about ten
+                minutes). ``sizes`` must then be a list or ``"heuristic"``.
+            seed: the regions' first landmark (``library="regions"``).
 
         Raises:
             ValueError: empty ``sizes``, a size < 1, or a size larger than the layer below it.
         """
+        if library not in ("nmf", "regions"):
+            raise ValueError(f"library must be 'nmf' or 'regions', got {library!r}")
+        if library == "regions" and isinstance(sizes, str) and sizes == "spectrum":
+            raise ValueError(
+                "sizes='spectrum' needs each layer's task basis: give sizes with library='regions'"
+            )
         layer_size = _size_rule(lm, sizes)
         layers, libraries = [lm], []
         while True:
             cur = layers[-1]
-            Z = task_basis(cur)
+            Z = task_basis(cur) if library == "nmf" else None
             k = layer_size(len(libraries), cur, Z)
             if k is None:
                 break
-            D, W = _nmf(Z, k)
-            lib = Library.from_factor(cur, D, W, alpha=alpha)
+            if library == "nmf":
+                D, W = _nmf(Z, k)
+                lib = Library.from_factor(cur, D, W, alpha=alpha)
+            else:
+                lib = Library.from_regions(cur, _region_tasks(lm, k, seed), alpha=alpha)
             libraries.append(lib)
             layers.append(higher_layer(cur, lib.P_IT, cost=cost))
         if not libraries:

@@ -19,9 +19,9 @@ state revealed, Eqn 4.10) and cached per run (:class:`StackCache`):
   ``q_T``, the fitted ``w`` (and the composed desirability of the layer below) for every state of the top
   layer (``tab_*``; ``(runs, k_L, .)``, when small enough).
 
-A revealed boundary value changes each of these linearly (one column of ``P_TB``, ``G``, the fit's
-pseudo-inverse), so :meth:`StackCache.update` adds that column instead of recomputing; a consultation then
-costs a few operations on ``(runs, k_j)`` arrays per layer, not on ``(runs, n_states)``.
+These are recomputed for a run when one of its boundary values is revealed (:meth:`StackCache.update`, a
+few hundred times per task on the ring), and a consultation then costs a few operations on
+``(runs, k_j)`` arrays per layer, not on ``(runs, n_states)``.
 """
 
 from __future__ import annotations
@@ -69,6 +69,7 @@ class Options:
     prior: float
     library_weight: float | None
     nnls_iter: int
+    subtask_weight: float | str = 1.0
 
     def __post_init__(self) -> None:
         check_choice("higher", self.higher, HIGHER)
@@ -80,6 +81,11 @@ class Options:
             raise ValueError(f"prior (initial q̂_B) must lie in [0, 1], got {self.prior}")
         if self.library_weight is not None and not 0 <= self.library_weight <= 1:
             raise ValueError(f"library_weight must be None or in [0, 1], got {self.library_weight}")
+        sw = self.subtask_weight
+        if isinstance(sw, str):
+            check_choice("subtask_weight", sw, ("balanced",))
+        elif isinstance(sw, bool) or not isinstance(sw, int | float) or not (np.isfinite(sw) and sw > 0):
+            raise ValueError(f"subtask_weight must be a positive number or 'balanced', got {sw!r}")
 
 
 def as_hierarchy(lm: LMDP, hierarchy: Hierarchy | Library) -> Hierarchy:
@@ -124,13 +130,14 @@ class Lib:
     Attributes:
         Z: ``(n_l, k)`` library desirabilities; ``read``: rows ``P_IT[s] / sum`` (the belief over layer
         ``l + 1`` from state ``s``), ``cum`` their cumulative sums, ``amax`` their argmax; ``p_enter``: the
-        passive probability of entering any subtask state (Sec. 4.2). Fit (Eqn 4.7): ``A = [Q; I]``
-        (``"weighted"``: ``[Z; I]`` against ``[Lambda q̂_B; q_T]``, Eqn 3.6), ``pinv`` its pseudo-inverse,
-        ``C`` ``(n_b, k)`` the map from ``q̂_B`` to the boundary rows' part of ``w`` and ``pinv_T`` the
-        subtask rows' part; ``gram``, ``lip`` for the non-negative fit.
+        passive probability of entering any subtask state (Sec. 4.2). Fit (Eqn 4.7): ``A = [Q; beta I]``
+        against ``[q̂_B; beta q_T]`` (``"weighted"``: ``[Z; beta I]`` against ``[Lambda q̂_B; beta q_T]``,
+        Eqn 3.6), ``beta`` the subtask rows' weight (:func:`subtask_weight`), ``pinv`` its pseudo-inverse,
+        ``C`` ``(n_b, k)`` the map from ``q̂_B`` to the boundary rows' part of ``w`` and ``pinv_T`` the map
+        from ``q_T`` (``beta`` included: ``dw / dq_T``); ``gram``, ``lip`` for the non-negative fit.
     """
 
-    def __init__(self, lm: LMDP, lib: Library, fit: str) -> None:
+    def __init__(self, lm: LMDP, lib: Library, fit: str, subtask_weight: float | str = 1.0) -> None:
         self.lib = lib
         self.Z = np.ascontiguousarray(lib.Z)
         self.read = lib.P_IT / lib.P_IT.sum(axis=1, keepdims=True)
@@ -140,19 +147,21 @@ class Lib:
         self.p_enter = tot / (1.0 + tot)
         self.Lam = task_basis(lm) if fit == "weighted" else None
         k = lib.k
-        self.A = np.vstack([lib.Z if fit == "weighted" else lib.Q, np.eye(k)])
+        A_B = lib.Z if fit == "weighted" else lib.Q
+        self.beta = subtask_weight_of(A_B, subtask_weight)
+        self.A = np.vstack([A_B, self.beta * np.eye(k)])
         self.pinv = np.linalg.pinv(self.A)
         nB = self.A.shape[0] - k
         pinv_B = self.pinv[:, :nB]
         self.C = np.ascontiguousarray(pinv_B.T if self.Lam is None else self.Lam.T @ pinv_B.T)
-        self.pinv_T = np.ascontiguousarray(self.pinv[:, nB:])
+        self.pinv_T = np.ascontiguousarray(self.pinv[:, nB:] * self.beta)
         self.gram = self.A.T @ self.A
         self.lip = float(np.linalg.eigvalsh(self.gram).max())
 
     def fit_nnls(self, q_hat: np.ndarray, q_T: np.ndarray, w0: np.ndarray, iters: int) -> np.ndarray:
         """``min ||A w - [top; q_T]||`` over ``w >= 0`` by projected gradient, warm-started at ``w0``."""
         top = q_hat if self.Lam is None else q_hat @ self.Lam.T
-        c = np.hstack([top, q_T]) @ self.A
+        c = np.hstack([top, q_T if self.beta == 1.0 else self.beta * q_T]) @ self.A
         w = np.maximum(w0, 0.0)
         step = 1.0 / self.lip
         for _ in range(iters):
@@ -162,6 +171,21 @@ class Lib:
     def compose(self, w: np.ndarray) -> np.ndarray:
         """Interior desirability ``max(Z w, 0)`` of the composed task ``Q w`` (Eqn 3.2), one row per run."""
         return np.maximum(w @ self.Z.T, 0.0)
+
+
+def subtask_weight_of(A_B: np.ndarray, weight: float | str) -> float:
+    """The weight ``beta`` of Eqn 4.7's subtask rows against the boundary rows ``A_B`` ``(n_rows, k)``.
+
+    A number is taken as given (1: Eqn 4.7 as printed). ``"balanced"``: ``beta^2 = ||A_B||_F^2 / k``, the
+    two blocks' mean curvature on ``w`` made equal (``trace(A_B^T A_B) = trace(beta^2 I)``). With ``n_b``
+    boundary rows against ``k`` subtask rows, Eqn 4.7 as printed makes ``dw / dq_T = beta^2 (A_B^T A_B +
+    beta^2 I)^{-1}`` small (a higher layer's plan barely moves the layer below); balancing the rows is the
+    balance Sec. 4.2 asks of the rewards themselves ("mu may be set so as to balance the terminal rewards
+    such that ||q_B|| = ||q_T||").
+    """
+    if isinstance(weight, str):
+        return float(np.sqrt(np.sum(A_B**2) / A_B.shape[1]))
+    return float(weight)
 
 
 def draw_state(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -231,9 +255,10 @@ class StackCache:
             self.tab_z = np.zeros((runs, kL, below)) if below else None
         self.q_hat: np.ndarray | None = None  # the q̂_B rows the cache was filled from
 
-    def refresh(self, idx: np.ndarray, q_hat: np.ndarray) -> None:
-        """Recompute every cached quantity of runs ``idx`` from their rows of ``q_hat`` ``(runs, n_b)``."""
-        if q_hat.shape[0] != self.runs or not np.isin(q_hat[idx], self.values).all():
+    def refresh(self, idx: np.ndarray, q_hat: np.ndarray, *, check: bool = True) -> None:
+        """Recompute every cached quantity of runs ``idx`` from their rows of ``q_hat`` ``(runs, n_b)``
+        (``check``: first make sure the row count and the value set still fit, else start afresh)."""
+        if check and (q_hat.shape[0] != self.runs or not np.isin(q_hat[idx], self.values).all()):
             self.resize(q_hat.shape[0], np.concatenate([self.values, q_hat.ravel()]))
             idx = np.arange(q_hat.shape[0])
         if self.q_hat is None or self.q_hat.shape != q_hat.shape:
@@ -251,31 +276,13 @@ class StackCache:
             self.top[idx] = q @ self.ups[-1].G.T
         self.tabulate(idx)
 
-    def update(self, r: np.ndarray, b: np.ndarray, new: np.ndarray) -> None:
-        """Runs ``r`` (distinct) learnt ``q̂_B[b] = new``: add the change to every cached sum (no recompute).
-
-        ``new`` must be among :attr:`values` (the task's ``q_B`` and the prior are); anything else needs
-        :meth:`refresh`."""
-        old = self.q_hat[r, b]
-        ch = old != new
-        if not ch.any():
-            return
-        r, b, old, new = r[ch], b[ch], old[ch], new[ch]
-        self.q_hat[r, b] = new
-        delta = (new - old)[:, None]
-        d_old, d_new = np.searchsorted(self.values, old), np.searchsorted(self.values, new)
-        for j, u in enumerate(self.ups):
-            self.nb[j][r] += delta * u.P_TB[:, b].T
-            if not self.direct:
-                col = u.PB2[:, b].T
-                S = self.S[j]
-                S[r, :, d_old] = np.maximum(S[r, :, d_old] - col, 0.0)
-                S[r, :, d_new] += col
-        for l, lib in enumerate(self.libs):
-            self.wB[l][r] += delta * lib.C[b]
-        if self.top is not None:
-            self.top[r] += delta * self.ups[-1].G[:, b].T
-        self.tabulate(r)
+    def update(self, r: np.ndarray, b: np.ndarray, q_hat: np.ndarray) -> None:
+        """Runs ``r`` (distinct) have just written ``q̂_B[r, b]`` into ``q_hat``: recompute the runs whose value
+        changed. (Adding the changed column instead would cancel: after most exits are revealed, ``G q̂_B``
+        would be ``G 1 - sum_b G e_b``, with the rounding of ``G 1`` in entries that should be ~1e-20.)"""
+        changed = r[q_hat[r, b] != self.q_hat[r, b]]
+        if changed.size:
+            self.refresh(changed, q_hat, check=False)
 
     def tabulate(self, idx: np.ndarray) -> None:
         """The exact top layer's in-painting, fit and composition at every one of its states (runs ``idx``)."""
@@ -335,9 +342,9 @@ def in_paint_dense(up: Up, z: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def fit_dense(lib: Lib, q_hat: np.ndarray, q_T: np.ndarray) -> np.ndarray:
-    """Eqn 4.7 by the pseudo-inverse of the stacked rows ``[A_B; I]`` (the first release's arithmetic)."""
+    """Eqn 4.7 by the pseudo-inverse of the stacked rows ``[A_B; beta I]`` (the first release's arithmetic)."""
     top = q_hat if lib.Lam is None else q_hat @ lib.Lam.T
-    return np.hstack([top, q_T]) @ lib.pinv.T
+    return np.hstack([top, q_T if lib.beta == 1.0 else lib.beta * q_T]) @ lib.pinv.T
 
 
 def learn_layer(

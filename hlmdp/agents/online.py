@@ -109,6 +109,11 @@ class OnlineMLMDP(ZLearning):
             reveals its ``q_B``, the agent stays where it was, steps keep counting; :mod:`hlmdp.agents.zlearning`
             derives the bound "terminate" puts on any agent).
         higher: ``"exact"`` (default) or ``"learned"``, how the layers above the base are valued (below).
+        subtask_weight: weight ``beta`` of Eqn 4.7's subtask rows, ``min ||A_B w - b_B||^2 + beta^2 ||w -
+            q_T||^2`` at every layer: 1 (default, Eqn 4.7 as printed) or ``"balanced"`` (the rows' mean
+            curvature equal, so that a higher layer's plan moves the layer below; ``dw / dq_T`` is about
+            0.5 where Eqn 4.7 as printed gives 0.03 to 0.002 on the ring,
+            :func:`hlmdp.agents._stack.subtask_weight_of`).
 
     **Higher layers.** ``"exact"``: at each consult the top layer is solved exactly under ``q̂_B`` and every
     layer in between takes the library composition ``[Z w; q̂_B]`` passed down from above. ``"learned"``:
@@ -155,10 +160,19 @@ class OnlineMLMDP(ZLearning):
         nnls_iter: int = 100,
         nongoal: str = "terminate",
         higher: str = "exact",
+        subtask_weight: float | str = 1.0,
     ) -> None:
         self._ready = False  # set_task during ZLearning.__init__ sets up only the parent
         self._opt = Options(
-            weighting, fit, read, consult, higher, float(prior), library_weight, int(nnls_iter)
+            weighting,
+            fit,
+            read,
+            consult,
+            higher,
+            float(prior),
+            library_weight,
+            int(nnls_iter),
+            subtask_weight,
         )
         hierarchy = as_hierarchy(lm, hierarchy)
         super().__init__(
@@ -168,7 +182,8 @@ class OnlineMLMDP(ZLearning):
         self._prior = self._opt.prior
         self.hierarchy = hierarchy
         self._libs = [
-            Lib(L, lib, fit) for L, lib in zip(hierarchy.layers[:-1], hierarchy.libraries, strict=True)
+            Lib(L, lib, fit, self._opt.subtask_weight)
+            for L, lib in zip(hierarchy.layers[:-1], hierarchy.libraries, strict=True)
         ]
         depth = hierarchy.depth
         self._ups = [
@@ -451,7 +466,7 @@ class OnlineMLMDP(ZLearning):
         r, b = runs_idx[hit], s_next[hit] - n_i
         self.q_hat[r, b] = self._q_true[b]  # Eqn 4.10
         if self._training:  # only this method writes q̂_B while training: add the change to the caches
-            self._cache.update(r, b, self._q_true[b])
+            self._cache.update(r, b, self.q_hat)
         else:
             changed = self._cache.stale(r, self.q_hat)
             if changed.size:

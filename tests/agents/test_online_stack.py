@@ -84,20 +84,28 @@ def test_successor_scores_are_effective_z(ring60, weighting):
 
 
 @pytest.mark.parametrize("fit", ["plain", "weighted"])
-def test_cached_sums_match_a_recomputation(ring60, fit):
-    # after many boundary reveals added one column at a time, the caches equal a fresh computation
-    lm, h = ring60
-    agent = _trained(lm, h, fit=fit)
-    assert np.any(agent.q_hat == 0.0)
-    old = agent._cache
-    fresh = stack.StackCache(agent._ups, agent._libs, agent.runs, old.values, tables=True)
+def test_cached_sums_match_a_recomputation(fit):
+    # every exit but the goal revealed one at a time, as training does: the kept sums equal a fresh computation
+    # entry by entry, also where G q̂_B is tiny (a sum kept by adding and subtracting columns would carry the
+    # rounding of its first value, G 1, there)
+    lm = ring(60, cost=0.5)  # z decays fast: far from the goal the top layer's z is tiny
+    q = lm.goal(lm.meta["tasks"]["Q2"])
+    agent = OnlineMLMDP(lm, 2, Hierarchy.build(lm, [20]), seed=4, fit=fit)
+    agent.set_task(q)
+    cache = agent._cache
+    order = np.random.default_rng(0).permutation(np.flatnonzero(q == 0))
+    for b in order:
+        agent.q_hat[:, b] = 0.0
+        cache.update(np.arange(2), np.array([b, b]), agent.q_hat)
+    assert cache.top.min() < 1e-8
+    fresh = stack.StackCache(agent._ups, agent._libs, agent.runs, cache.values, tables=True)
     fresh.refresh(np.arange(agent.runs), agent.q_hat)
-    assert old.tables and fresh.tables
+    assert cache.tables and fresh.tables
     for name in ("nb", "S", "wB"):
-        for a, b in zip(getattr(old, name), getattr(fresh, name), strict=True):
-            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-13)
-    for name in ("top", "tab_qT", "tab_w", "tab_z"):
-        np.testing.assert_allclose(getattr(old, name), getattr(fresh, name), rtol=1e-10, atol=1e-13)
+        for a, b in zip(getattr(cache, name), getattr(fresh, name), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+    for name in ("top", "tab_qT", "tab_w"):
+        np.testing.assert_allclose(getattr(cache, name), getattr(fresh, name), rtol=1e-12, atol=0)
 
 
 @pytest.mark.parametrize("depth", [1, 2])
