@@ -49,6 +49,9 @@ READS = ("entered", "argmax", "soft")
 CONSULTS = ("passive", "every", "controlled")
 HIGHER = ("exact", "learned")
 
+#: What a ``seed`` argument takes: an int, a SeedSequence, a Generator or None (fresh entropy).
+SeedLike = int | np.random.SeedSequence | np.random.Generator | None
+
 
 def check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
     """``value`` if it is one of ``choices``, else a ``ValueError`` naming ``name`` and the choices."""
@@ -384,7 +387,7 @@ def learn_layer(
 _HL_KEY = 0x484C  # spawn key of the subtask-decision stream ("HL")
 
 
-def child_stream(seed: int | np.random.SeedSequence | np.random.Generator | None) -> np.random.Generator:
+def child_stream(seed: SeedLike) -> np.random.Generator:
     """The subtask-decision stream: a child of ``seed`` that never touches (or mutates) the parent's stream.
 
     int or SeedSequence: the fixed child ``spawn_key + (0x484C,)`` (the same however many agents share the

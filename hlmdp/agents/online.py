@@ -62,19 +62,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hlmdp.agents._stack import (
-    Lib,
-    Options,
-    StackCache,
-    Up,
-    as_hierarchy,
-    child_stream,
-    draw_state,
-    fit_dense,
-    in_paint,
-    in_paint_dense,
-    learn_layer,
-)
+from hlmdp.agents._consult import Consultation
+from hlmdp.agents._stack import Lib, Options, SeedLike, StackCache, Up, as_hierarchy, child_stream
 from hlmdp.agents.base import Curves, learning_rate
 from hlmdp.agents.estimates import expected_episode_steps, geometric_blend, library_estimate
 from hlmdp.agents.zlearning import ZLearning
@@ -84,7 +73,7 @@ from hlmdp.lmdp import LMDP
 __all__ = ["DeepMLMDP", "OnlineMLMDP", "expected_episode_steps", "geometric_blend", "library_estimate"]
 
 
-class OnlineMLMDP(ZLearning):
+class OnlineMLMDP(Consultation, ZLearning):
     """Online (and deep) multitask LMDP agents: ``runs`` independent runs advanced together.
 
     Args:
@@ -146,7 +135,7 @@ class OnlineMLMDP(ZLearning):
         runs: int,
         hierarchy: Hierarchy | Library,
         *,
-        seed: int | np.random.SeedSequence | np.random.Generator | None = None,
+        seed: SeedLike = None,
         sampling: str = "controlled",
         weighted: bool = True,
         alpha0: float = 1.0,
@@ -164,52 +153,53 @@ class OnlineMLMDP(ZLearning):
     ) -> None:
         self._ready = False  # set_task during ZLearning.__init__ sets up only the parent
         self._opt = Options(
-            weighting,
-            fit,
-            read,
-            consult,
-            higher,
-            float(prior),
-            library_weight,
-            int(nnls_iter),
-            subtask_weight,
-        )
+            weighting, fit, read, consult, higher, float(prior), library_weight, int(nnls_iter), subtask_weight
+        )  # fmt: skip
         hierarchy = as_hierarchy(lm, hierarchy)
         super().__init__(
             lm, runs, seed=seed, sampling=sampling, weighted=weighted, alpha0=alpha0, decay=decay,
             nongoal=nongoal,
         )  # fmt: skip
         self._prior = self._opt.prior
+        self._build_stack(hierarchy)
+        # Separate stream for subtask decisions: the base trajectory stays the flat agent's under library_weight=0.
+        self._rng_hl = child_stream(seed)
+        self._allocate()
+        self._ready = True
+        if self.q_B is not None:
+            self.set_task(self.q_B)
+
+    def _build_stack(self, hierarchy: Hierarchy) -> None:
+        """The dense per-layer arrays of ``hierarchy`` (:class:`~hlmdp.agents._stack.Lib`, ``Up``)."""
         self.hierarchy = hierarchy
+        opt = self._opt
         self._libs = [
-            Lib(L, lib, fit, self._opt.subtask_weight)
+            Lib(L, lib, opt.fit, opt.subtask_weight)
             for L, lib in zip(hierarchy.layers[:-1], hierarchy.libraries, strict=True)
         ]
         depth = hierarchy.depth
         self._ups = [
-            Up(L, top=j == depth and higher == "exact") for j, L in enumerate(hierarchy.layers[1:], 1)
+            Up(L, top=j == depth and opt.higher == "exact") for j, L in enumerate(hierarchy.layers[1:], 1)
         ]
-        # Separate stream for subtask decisions: the base trajectory stays the flat agent's under library_weight=0.
-        self._rng_hl = child_stream(seed)
-        R, k = self.runs, hierarchy.libraries[0].k
-        self._q_true = np.zeros(lm.n_boundary)
-        self._Zext = np.vstack(
-            [self._libs[0].Z, np.zeros((lm.n_boundary, k))]
-        )  # z_hl = max(Zext w, 0) + q_ext
+        self._Zext = np.vstack(  # z_hl = max(Zext w, 0) + q_ext
+            [self._libs[0].Z, np.zeros((self.lm.n_boundary, self._libs[0].lib.k))]
+        )
+        self._tables = opt.higher == "exact" and opt.fit != "nnls" and opt.read != "soft"
+
+    def _allocate(self) -> None:
+        """Per-run state at task start (no task yet): ``q̂_B`` at the prior, ``q_T = w = 0``, the caches."""
+        R, k = self.runs, self._libs[0].lib.k
+        self._q_true = np.zeros(self.lm.n_boundary)
         self._reset_q_hat()
         self.q_T = np.zeros((R, k))
         self.w = np.zeros((R, k))
-        self.z_hl = np.zeros((R, lm.n_states))
+        self.z_hl = np.zeros((R, self.lm.n_states))
         self.consults = np.zeros(R, dtype=np.int64)
-        self.z_up = [np.ones((R, u.k)) for u in self._ups] if higher == "learned" else []
+        self.z_up = [np.ones((R, u.k)) for u in self._ups] if self._opt.higher == "learned" else []
         self._at = [np.full(R, -1, dtype=np.int64) for _ in self.z_up]  # each layer's state this episode
-        self._tables = higher == "exact" and fit != "nnls" and read != "soft"
         self._cache = StackCache(self._ups, self._libs, R, np.array([self._prior]), tables=self._tables)
         self._training = False
         self._ensure_rates(256)
-        self._ready = True
-        if self.q_B is not None:
-            self.set_task(self.q_B)
 
     @property
     def higher(self) -> str:
@@ -255,14 +245,6 @@ class OnlineMLMDP(ZLearning):
         self.z_hl = np.zeros((R, self.lm.n_states))
         self._fresh[:] = False
 
-    # ------------------------------------------------------------------------------ the library
-    def _fit_w(self, l: int, idx: np.ndarray, q_T: np.ndarray, w0: np.ndarray) -> np.ndarray:
-        """Eqn 4.7 for library ``l`` of runs ``idx`` against ``[q̂_B; q_T]`` (the boundary part cached)."""
-        lib = self._libs[l]
-        if self._opt.fit == "nnls":
-            return lib.fit_nnls(self.q_hat[idx], q_T, w0, self._opt.nnls_iter)
-        return self._cache.wB[l][idx] + q_T @ lib.pinv_T.T
-
     def _reset_q_hat(self) -> None:
         """``q̂_B`` at the prior, as the boundary block of ``_q_ext`` ``(runs, n_states)`` (interior 0), so that
         the library estimate at any successor is ``max(Zext w, 0) + q_ext`` (one gather)."""
@@ -300,98 +282,6 @@ class OnlineMLMDP(ZLearning):
         if self._opt.weighting == "geometric":
             return geometric_blend(z, np.maximum(z_lib, 1e-300), lam)
         return (1.0 - lam) * z + lam * z_lib
-
-    def _read_layers(self, s: np.ndarray) -> list[np.ndarray]:
-        """Each layer's current state read from base states ``s`` (``read``): state indices per layer for
-        ``"entered"`` / ``"argmax"`` (one uniform per run and layer for ``"entered"``), beliefs for ``"soft"``."""
-        out, cur = [], s
-        for lib in self._libs:
-            if self._opt.read == "soft":
-                cur = lib.read[cur] if cur.ndim == 1 else cur @ lib.read
-            elif self._opt.read == "argmax":
-                cur = lib.amax[cur]
-            else:
-                cur = draw_state(lib.cum[cur], self._rng_hl.random(cur.size))
-            out.append(cur)
-        return out
-
-    def consult(self, idx: np.ndarray, s: np.ndarray) -> None:
-        """Consult the higher layers for runs ``idx`` at base states ``s`` (Alg. 2, Eqn 4.6-4.7).
-
-        Reads each layer's current state from ``s`` (``read``), solves the top layer under ``q̂_B``, and going
-        down in-paints every lower layer's subtask rewards ``q_T`` (Eqn 4.6) and refits its library weights
-        ``w`` (Eqn 4.7); the base layer's fit gives the new library estimate ``z_hl``. Updates ``q_T``,
-        ``w``, ``z_hl`` and ``consults`` of those runs in place. The agent calls it whenever a run enters
-        a subtask state (``consult``); calling it directly forces a consultation from the current ``q̂_B``,
-        computed from the layers' dense rows (training uses cached sums: the same numbers up to rounding).
-
-        Args:
-            idx: ``(m,)`` run indices.
-            s: ``(m,)`` the runs' base interior states.
-        """
-        idx, s = np.asarray(idx), np.asarray(s)
-        self._cache.refresh(idx, self.q_hat)
-        if self.z_up:
-            self._rates(idx)
-        self._consult(idx, s, dense=True)
-
-    def _learn_reads(self, idx: np.ndarray, reads: list[np.ndarray]) -> np.ndarray:
-        """Learned layers: the move of every layer to its state just read is a transition (z-learned)."""
-        for j, t in enumerate(reads, start=1):
-            t = t if t.ndim == 1 else t.argmax(axis=1)
-            prev = self._at[j - 1][idx]
-            has = prev >= 0
-            if has.any():
-                self._learn_layer(j, idx[has], prev[has], t[has])
-            self._at[j - 1][idx] = t
-        return self._mix_weight(idx)[:, None]
-
-    def _consult(self, idx: np.ndarray, s: np.ndarray, dense: bool = False) -> None:
-        """:meth:`consult` on caches that are current for runs ``idx`` (``dense``: from the dense rows)."""
-        reads = self._read_layers(s)
-        depth = len(self._ups)
-        dense = dense or self._opt.read == "soft"
-        q_hat = self.q_hat[idx]
-        lam = self._learn_reads(idx, reads) if self.z_up else None
-        if self.z_up:
-            zT = self.z_up[depth - 1][idx]  # learned top-layer desirability
-        elif self._cache.tables and not dense:  # the exact top layer's in-painting and fit, per state
-            tL = reads[depth - 1]
-            q_T, w = self._cache.tab_qT[idx, tL], self._cache.tab_w[idx, tL]
-            zT = self._cache.tab_z[idx, tL] if depth > 1 else None
-            depth -= 1
-        elif dense:
-            zT = q_hat @ self._ups[-1].G.T  # exact top-layer desirability under q̂_B (Sec. 4.2)
-        else:
-            zT = self._cache.top[idx]  # the same, cached per q̂_B
-        for j in range(depth, 0, -1):
-            up, lib, t = self._ups[j - 1], self._libs[j - 1], reads[j - 1]
-            w0 = self.w[idx] if j == 1 else np.zeros((idx.size, up.k))
-            if dense:
-                b = t if t.ndim == 2 else np.eye(up.k)[t]
-                q_T = in_paint_dense(up, np.hstack([zT, q_hat]), b)
-                w = (
-                    lib.fit_nnls(q_hat, q_T, w0, self._opt.nnls_iter)
-                    if self._opt.fit == "nnls"
-                    else fit_dense(lib, q_hat, q_T)
-                )
-            else:
-                q_T = in_paint(up, self._cache, j - 1, idx, t, zT, self.q_hat)
-                w = self._fit_w(j - 1, idx, q_T, w0)
-            if j > 1:
-                zT = np.maximum(w @ lib.lib.Z.T, 0.0) if dense else lib.compose(w)
-                if self.z_up:
-                    zT = self._blend(self.z_up[j - 2][idx], zT, lam)
-        self.q_T[idx] = q_T
-        self.w[idx] = w
-        self._fresh[idx] = False
-        self.consults[idx] += 1
-
-    def _learn_layer(self, l: int, r: np.ndarray, t: np.ndarray, t_next: np.ndarray) -> None:
-        """z-learning (Eqn 2.14) of layer ``l``'s estimate on transitions ``t -> t_next`` of runs ``r``."""
-        weighted = self.sampling == "controlled" and self.weighted
-        learn_layer(self._ups[l - 1], self.z_up[l - 1], self._cache.nb[l - 1], self.q_hat, r, t, t_next,
-                    self._rates(r), weighted=weighted)  # fmt: skip
 
     def train(self, epochs: int, max_steps: int, *, overlap: bool = False) -> Curves:
         """As :meth:`ZLearning.train`; ``overlap=True`` is refused with ``higher="learned"`` (the higher
