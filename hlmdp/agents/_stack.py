@@ -43,7 +43,7 @@ MAX_VALUES = 8
 MAX_TABLE = 4_000_000
 
 
-WEIGHTINGS = ("narrative", "literal", "geometric")
+WEIGHTINGS = ("narrative", "literal", "geometric", "evidence")
 FITS = ("plain", "weighted", "nnls")
 READS = ("entered", "argmax", "soft")
 CONSULTS = ("passive", "every", "controlled")
@@ -73,6 +73,7 @@ class Options:
     library_weight: float | None
     nnls_iter: int
     subtask_weight: float | str = 1.0
+    evidence_decay: float = 1e-3
 
     def __post_init__(self) -> None:
         check_choice("higher", self.higher, HIGHER)
@@ -89,6 +90,14 @@ class Options:
             check_choice("subtask_weight", sw, ("balanced",))
         elif isinstance(sw, bool) or not isinstance(sw, int | float) or not (np.isfinite(sw) and sw > 0):
             raise ValueError(f"subtask_weight must be a positive number or 'balanced', got {sw!r}")
+        c = self.evidence_decay
+        if isinstance(c, bool) or not isinstance(c, int | float) or not (np.isfinite(c) and c >= 0):
+            raise ValueError(f"evidence_decay must be a finite number >= 0, got {c!r}")
+        if self.weighting == "evidence" and self.consult == "controlled":
+            raise ValueError(
+                "consult='controlled' needs one z_eff over the states; weighting='evidence' mixes policies per "
+                "source state: use consult='passive' or 'every'"
+            )
 
 
 def as_hierarchy(lm: LMDP, hierarchy: Hierarchy | Library) -> Hierarchy:

@@ -16,6 +16,7 @@ text of Sec. 4.3 describes: the library guides first, the flat estimate takes ov
     narrative (default): z_eff = (1 - a) z_base + a z_hl     # a = learning rate: library first, flat at the end
     literal (Eqn 4.8, gamma = a): z_eff = a z_base + (1 - a) z_hl
     geometric (variant, not in the thesis): z_eff = z_base^(1 - a) * z_hl^a   # blend in value space
+    evidence (the library in control): u = (1 - a_s) u_base + a_s u_hl,  a_s = 1 / (1 + c n_s)
 
 The ``geometric`` variant follows from one first principle: the controlled policy ``u ∝ p z`` is invariant
 to a global scale of ``z``, so a blend of two estimates should be too. The arithmetic blend is not: the base
@@ -23,6 +24,21 @@ estimate starts at ``z = 1`` everywhere (A.2) while ``z_hl`` is a desirability o
 the larger-magnitude term decides the policy whatever the weight. Blending values ``v = -log z`` linearly is
 scale-free and keeps the narrative's schedule. ``z_hl`` is floored at ``1e-300`` there, so that a state the
 library rates 0 is not forbidden.
+
+``evidence`` keeps the library in control until the base estimate has earned it, from two sentences of
+Sec. 4.3. (i) "The agent acts under the influence of both the base policy and the higher layer policy in a
+graded fashion": what is blended is the two *policies*, ``u_base ∝ p z_base`` and ``u_hl ∝ p z_hl``, each
+normalised over the successors of the current state ``s``, so the weight decides and not the magnitude (in
+unexplored states ``z_base ≈ 1`` outweighs ``z_hl ≈ q_I^distance`` in the arithmetic blend whatever the
+weight: on the ring of 200 the library's share of the narrative's normaliser is 0.25 at epoch 4, its weight
+0.8). (ii) "It is sufficient to set gamma to be equal to the learning rate alpha (however this is
+determined)": the rate is Eqn A.5's form with the evidence at ``s`` in place of the epoch, ``a_s = 1 / (1 + c
+n_s)``, ``n_s`` the base updates made at ``s`` in the current task and ``c`` = ``evidence_decay``. The hand-off
+then happens state by state where the base estimate has been updated, not on a clock that also runs in
+states never visited; and as ``n_s`` grows ``a_s -> 0``, so "the asymptotic solution is equal to the flat
+implementation" still holds. ``library_weight`` (a constant ``a``) applies to this mixture too. Layers in
+between of a learned stack blend as ``"narrative"``. A side with no desirable successor gives its weight to
+the other.
 
 **Subtask transitions** (the augmented LMDP of Eqn 4.2, ``P_IT = alpha D``, rows renormalised) take no
 time (Sec. 4.2): at each step a run first decides whether it enters a subtask state (``consult``; the thesis
@@ -85,8 +101,9 @@ class OnlineMLMDP(Consultation, ZLearning):
         sampling, weighted, alpha0, decay: as :class:`ZLearning` (controlled sampling is what makes the
             library matter; ``weighted`` is the importance weight of the base update).
         weighting: ``"narrative"`` (default, the schedule of Sec. 4.3's text), ``"literal"`` (Eqn 4.8 with
-            ``gamma = a``) or
-            ``"geometric"`` (variant: the narrative schedule blended in value space, module docstring).
+            ``gamma = a``), ``"geometric"`` (variant: the narrative schedule blended in value space) or
+            ``"evidence"`` (the library in control: the normalised policies mixed at a per-state weight
+            annealed on the base layer's updates there; module docstring).
         prior: initial ``q̂_B`` for every boundary state (optimistic 1, Alg. 2).
         fit: ``"plain"`` | ``"weighted"`` | ``"nnls"``.
         read: ``"entered"`` | ``"argmax"`` | ``"soft"``.
@@ -103,6 +120,8 @@ class OnlineMLMDP(Consultation, ZLearning):
             curvature equal, so that a higher layer's plan moves the layer below; ``dw / dq_T`` is about
             0.5 where Eqn 4.7 as printed gives 0.03 to 0.002 on the ring,
             :func:`hlmdp.agents._stack.subtask_weight_of`).
+        evidence_decay: ``c`` of ``weighting="evidence"`` (``a_s = 1 / (1 + c n_s)``; 0 keeps the library in
+            control for good).
 
     **Higher layers.** ``"exact"``: at each consult the top layer is solved exactly under ``q̂_B`` and every
     layer in between takes the library composition ``[Z w; q̂_B]`` passed down from above. ``"learned"``:
@@ -150,10 +169,12 @@ class OnlineMLMDP(Consultation, ZLearning):
         nongoal: str = "terminate",
         higher: str = "exact",
         subtask_weight: float | str = 1.0,
+        evidence_decay: float = 1e-3,
     ) -> None:
         self._ready = False  # set_task during ZLearning.__init__ sets up only the parent
         self._opt = Options(
-            weighting, fit, read, consult, higher, float(prior), library_weight, int(nnls_iter), subtask_weight
+            weighting, fit, read, consult, higher, float(prior), library_weight, int(nnls_iter), subtask_weight,
+            evidence_decay,
         )  # fmt: skip
         hierarchy = as_hierarchy(lm, hierarchy)
         super().__init__(
@@ -200,6 +221,8 @@ class OnlineMLMDP(Consultation, ZLearning):
         self._cache = StackCache(self._ups, self._libs, R, np.array([self._prior]), tables=self._tables)
         self._training = False
         self._ensure_rates(256)
+        evidence = self._opt.weighting == "evidence"
+        self.visits = np.zeros((R, self.lm.n_interior), dtype=np.int64) if evidence else None
 
     @property
     def higher(self) -> str:
@@ -234,6 +257,8 @@ class OnlineMLMDP(Consultation, ZLearning):
         self._reset_q_hat()
         self.q_T = np.zeros((R, k))
         self.consults = np.zeros(R, dtype=np.int64)
+        if self.visits is not None:
+            self.visits[:] = 0
         for z_l, at in zip(self.z_up, self._at, strict=True):
             z_l[:] = 1.0
             at[:] = -1
@@ -271,7 +296,16 @@ class OnlineMLMDP(Consultation, ZLearning):
         return self._lam_tab[self.epoch[runs_idx]]  # covered by _ensure_rates (train, consult)
 
     def effective_z(self, runs_idx: ArrayLike | None = None) -> np.ndarray:
-        """``z_eff`` ``(m, n_states)`` of the given runs (all by default) under the current mixing weight."""
+        """``z_eff`` ``(m, n_states)`` of the given runs (all by default) under the current mixing weight.
+
+        Raises:
+            ValueError: with ``weighting="evidence"`` (a mixture of policies, one per source state: use
+                :meth:`sampling_z`).
+        """
+        if self._opt.weighting == "evidence":
+            raise ValueError(
+                "weighting='evidence' mixes policies per source state: use sampling_z(states, runs)"
+            )
         idx = np.arange(self.runs) if runs_idx is None else np.asarray(runs_idx)
         self._rates(idx)
         lam = self._mix_weight(idx)[:, None]
@@ -326,17 +360,27 @@ class OnlineMLMDP(Consultation, ZLearning):
     _ENTRY_RULES = {"passive": _enter_passive, "every": _enter_every, "controlled": _enter_controlled}
 
     def sampling_z(self, states: np.ndarray, runs_idx: np.ndarray) -> np.ndarray:
-        """``z_eff`` of the runs after consulting the higher layer for those entering a subtask state."""
+        """``z_eff`` of the runs after consulting the higher layer for those entering a subtask state
+        (``"evidence"``: the mixture ``(1 - a_s) z_base / N_base + a_s z_hl / N_hl`` at each run's state)."""
         go = self._ENTRY_RULES[self._opt.consult](self, states, runs_idx)
         if go.any():
             self.consult(runs_idx[go], states[go])
-        return self.effective_z(runs_idx)
+        if self._opt.weighting != "evidence":
+            return self.effective_z(runs_idx)
+        P = self.lm.P[states]  # (m, n_states) sparse
+        zb, zl = self.z[runs_idx], self.z_hl[runs_idx]
+        Nb, Nl = (np.asarray(P.multiply(v).sum(axis=1)).ravel() for v in (zb, zl))
+        return self._mixture(
+            zb, zl, Nb[:, None], Nl[:, None], self._evidence_weight(states, runs_idx)[:, None]
+        )
 
     def _successor_z(self, s: np.ndarray, idx: np.ndarray, nb: np.ndarray, row: np.ndarray) -> np.ndarray:
         """:meth:`sampling_z` at the successors ``nb`` ``(K, m)`` only: the blend of Eqn 4.8 is elementwise."""
         go = self._ENTRY_RULES[self._opt.consult](self, s, idx)
         if go.any():
             self._consult(idx[go], s[go])
+        if self._opt.weighting == "evidence":
+            return self._score_evidence(s, idx, nb, row)
         return self._score(idx, nb, row)
 
     def _score(self, idx: np.ndarray, nb: np.ndarray, row: np.ndarray) -> np.ndarray:
@@ -346,9 +390,36 @@ class OnlineMLMDP(Consultation, ZLearning):
         z_lib += self._q_ext.reshape(-1)[at]  # boundary successors: q̂_B (interior: + 0)
         return self._blend(self.z.reshape(-1)[at], z_lib, self._mix_weight(idx)[None, :])
 
+    def _score_evidence(self, s: np.ndarray, idx: np.ndarray, nb: np.ndarray, row: np.ndarray) -> np.ndarray:
+        """:meth:`_score` under ``"evidence"``: the policy mixture at the successors ``nb`` of states ``s``."""
+        at = row + nb
+        z_lib = np.maximum(np.einsum("kmj,mj->km", self._Zext[nb], self.w[idx]), 0.0)
+        z_lib += self._q_ext.reshape(-1)[at]
+        z = self.z.reshape(-1)[at]
+        pr = np.take(self._tables_T[1], s, axis=1)  # (K, m) passive probabilities of the successors
+        Nb, Nl = np.einsum("km,km->m", pr, z), np.einsum("km,km->m", pr, z_lib)
+        return self._mixture(z, z_lib, Nb, Nl, self._evidence_weight(s, idx))
+
+    def _evidence_weight(self, s: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """``a_s = 1 / (1 + c n_s)`` per run (``library_weight`` when set), module docstring."""
+        if self._opt.library_weight is not None:
+            return np.full(idx.size, float(self._opt.library_weight))
+        return 1.0 / (1.0 + self._opt.evidence_decay * self.visits[idx, s])
+
+    @staticmethod
+    def _mixture(
+        z: np.ndarray, z_lib: np.ndarray, Nb: np.ndarray, Nl: np.ndarray, a: np.ndarray
+    ) -> np.ndarray:
+        """``(1 - a) z / Nb + a z_lib / Nl`` (broadcast): ``p`` times it is the mixture of the two normalised
+        policies. A side whose normaliser is 0 (no desirable successor) gives its weight to the other."""
+        a = np.where(Nl > 0, np.where(Nb > 0, a, 1.0), 0.0)
+        return (1.0 - a) * z / np.where(Nb > 0, Nb, 1.0) + a * z_lib / np.where(Nl > 0, Nl, 1.0)
+
     def on_transition(
         self, runs_idx: np.ndarray, s: np.ndarray, s_next: np.ndarray, alpha: np.ndarray
     ) -> None:
+        if self.visits is not None:  # the evidence of "evidence": base updates at s in this task
+            self.visits[runs_idx, s] += 1
         n_i = self.lm.n_interior
         hit = s_next >= n_i
         if not hit.any():
