@@ -8,6 +8,14 @@ with hierarchies of the thesis' factor ratio (layer ``l`` has ``n / factor^l`` s
 mode in ``highers``, against flat z-learning on the same seeds (stream ``SeedSequence(seeds)``, R runs
 batched), continuing episodes (``nongoal="continue"``, :mod:`hlmdp.agents.zlearning`), cap ``cap * n``.
 
+Ring family (``ring_family``): ``"thesis"`` (default) keeps the per-step cost and shadow weight of
+appendix A.1 (0.1, 0.1) at every ``n``, so desirability decays by the same factor per step whatever ``n`` and
+a ring of 1800 is not a ring of 200 seen finer (its ``Z`` spans 300 orders of magnitude, 5400 underflows).
+``"refined"`` makes ring(3n) ring(n) refined: cost and shadow weight scaled by ``(200 / n)^2``. A passive
+walk on the ring is diffusive (``n^2`` steps to cross it), and ``z = q_I P z`` in the continuum limit is
+``z'' = 2 c z`` per unit step, so ``z`` at a fixed *fraction* of the ring is invariant when ``c n^2`` is; the
+shadow exits, one chance ``alpha`` per step, keep their rate per unit of diffusive time the same way.
+
 Libraries: the NMF of each layer's task basis (Sec. 5.4 / 6.3) up to ``nmf_max`` base states, region
 tasks above (``Hierarchy.build(..., library="regions")``: the NMF of a ring of 1800 at rank 600 takes about
 ten minutes). Agent options: ``weighting`` (default ``"evidence"``, the library in control,
@@ -35,7 +43,7 @@ from hlmdp.experiment import Config, Experiment
 from hlmdp.experiments.common import pyplot, step_summary
 from hlmdp.experiments.fig6_4_continue import layer_name
 from hlmdp.hierarchy import Hierarchy
-from hlmdp.lmdp import LMDP
+from hlmdp.lmdp import ALPHA, COST, LMDP
 from hlmdp.utils import progress, quiet_progress
 
 Higher = Literal["exact", "learned"]
@@ -60,6 +68,7 @@ class HierarchyScalingConfig(Config):
     weighting: Literal["narrative", "literal", "geometric", "evidence"] = "evidence"
     evidence_decay: float = 1e-3
     nmf_max: int = 700
+    ring_family: Literal["thesis", "refined"] = "thesis"
 
 
 def four_rooms_grid(s: int) -> LMDP:
@@ -76,6 +85,15 @@ def four_rooms_grid(s: int) -> LMDP:
     corners = {"TL": (0, 0), "BR": (n - 1, n - 1), "BL": (n - 1, 0), "TR": (0, n - 1)}
     lm.meta["tasks"] = {k: int(lm.cell_index([v])[0]) for k, v in corners.items()}
     return lm
+
+
+def ring_of(n: int, family: str) -> LMDP:
+    """The ring of ``n`` states of ``family`` (module docstring: ``"refined"`` scales cost and shadow weight
+    by ``(200 / n)^2``, so that ring(3n) is ring(n) refined)."""
+    if family == "thesis":
+        return ring(n)
+    f = (200 / n) ** 2
+    return ring(n, alpha=ALPHA * f, cost=COST * f)
 
 
 def thesis_sizes(n: int, factor: int, depth: int) -> list[int] | None:
@@ -122,7 +140,7 @@ def domain_cell(domain: str, lm: LMDP, names: Sequence[str], config: HierarchySc
 
 
 def run(config: HierarchyScalingConfig, seeds):
-    domains = [("ring", ring(n), RING_TASKS) for n in config.rings]
+    domains = [("ring", ring_of(n, config.ring_family), RING_TASKS) for n in config.rings]
     domains += [("rooms", four_rooms_grid(s), ROOM_TASKS) for s in config.rooms]
     rows, details = [], {}
     for domain, lm, names in domains:

@@ -2,10 +2,11 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from hlmdp.experiment import find_experiments, run_experiment
-from hlmdp.experiments.hierarchy_scaling import four_rooms_grid, thesis_sizes
+from hlmdp.experiments.hierarchy_scaling import four_rooms_grid, ring_of, thesis_sizes
 
 KEYS = {"domain", "n", "agent", "depth", "higher", "mean_steps", "ratio_to_flat"}
 
@@ -39,3 +40,18 @@ def test_thesis_sizes_and_rooms():
     for s, n in ((2, 20), (5, 104), (10, 404)):
         lm = four_rooms_grid(s)
         assert lm.n_interior == n and len(set(lm.meta["tasks"].values())) == 4
+
+
+def test_refined_ring_family_is_scale_invariant():
+    # ring(3n) is ring(n) refined: the optimal desirability decays by the same factor between the same fractions
+    # of the ring (to the discretisation), where the thesis family's decays by the same factor per step
+    def profile(lm):
+        q = lm.goal(lm.meta["tasks"]["Q2"])
+        z = lm.solve(q)[: lm.n_interior]
+        n = lm.n_interior
+        return z[(np.array([0.05, 0.15, 0.3, 0.45]) * n).astype(int)]
+
+    fine, coarse = profile(ring_of(600, "refined")), profile(ring_of(200, "refined"))
+    np.testing.assert_allclose(np.diff(np.log(fine)), np.diff(np.log(coarse)), rtol=0.03)
+    thesis = profile(ring_of(600, "thesis")) / profile(ring_of(200, "thesis"))
+    assert thesis[0] < 1e-50  # the thesis family: three times the steps, the cube of the decay
