@@ -161,9 +161,10 @@ def plot(record):
                              if r["domain"] == domain and r["depth"] == depth and r["higher"] == higher)  # fmt: skip
                 if pts:
                     ax.plot(*zip(*pts, strict=True), ls, marker="o", label=f"depth {depth} {higher}")
+        if ax.lines:  # a domain with no sizes run stays empty
+            ax.legend(fontsize=7)
         ax.axhline(1.0, color="k", lw=0.8, ls=":")
         ax.set(xscale="log", xlabel="interior states n", ylabel="mean steps / flat", title=domain)
-        ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
 
