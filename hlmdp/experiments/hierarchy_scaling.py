@@ -32,14 +32,14 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from hlmdp.agents import ZLearning, run_sequence
 from hlmdp.agents.online import OnlineMLMDP, expected_episode_steps
 from hlmdp.domains import grid, ring
-from hlmdp.experiment import Config, Experiment
+from hlmdp.experiment import Config, Count, Experiment, Length, NonNegative, Range
 from hlmdp.experiments.common import pyplot, step_summary
 from hlmdp.experiments.fig6_4_continue import layer_name
 from hlmdp.hierarchy import Hierarchy
@@ -57,17 +57,17 @@ class HierarchyScalingConfig(Config):
     (ring Q1, Q3, Q2, Q4; rooms TL, BR, BL, TR corners), ``epochs`` episodes each, cap ``cap * n``; layer sizes
     ``n / factor^l`` for each depth in ``depths``, under each mode in ``highers``."""
 
-    rings: tuple[int, ...] = (200, 600, 1800, 5400)
-    rooms: tuple[int, ...] = (5, 10, 20)
-    tasks: int = 4
-    epochs: int = 150
-    cap: int = 5
-    factor: int = 3
-    depths: tuple[int, ...] = (1, 2, 3, 4)
-    highers: tuple[Higher, ...] = ("exact", "learned")
+    rings: tuple[Annotated[int, Range(4)], ...] = (200, 600, 1800, 5400)
+    rooms: tuple[Annotated[int, Range(2)], ...] = (5, 10, 20)
+    tasks: Annotated[int, Range(1, 4)] = 4
+    epochs: Count = 150
+    cap: Count = 5
+    factor: Annotated[int, Range(2)] = 3
+    depths: Annotated[tuple[Count, ...], Length(1)] = (1, 2, 3, 4)
+    highers: Annotated[tuple[Higher, ...], Length(1)] = ("exact", "learned")
     weighting: Literal["narrative", "literal", "geometric", "evidence"] = "evidence"
-    evidence_decay: float = 1e-3
-    nmf_max: int = 700
+    evidence_decay: NonNegative = 1e-3
+    nmf_max: Count = 700
     ring_family: Literal["thesis", "refined"] = "thesis"
 
 
