@@ -207,12 +207,16 @@ class LMDP:
     def factorisation(self) -> spla.SuperLU:
         """Sparse LU of ``I - M``, computed once and reused for every right-hand side (Eqn 3.4-3.5).
 
+        ``I - M`` is diagonally dominant by rows (``M`` is substochastic), so it is factorised with a
+        minimum-degree ordering of ``A + A^T`` and diagonal pivots, checked, with partial pivoting as the
+        fallback (:func:`hlmdp.solvers.sparse_lu`).
+
         Raises:
             ValueError: when ``I - M`` is exactly singular (a closed class of costless interior states).
         """
         A = (sp.identity(self.n_interior, format="csc") - self.M).tocsc()
         try:
-            return spla.splu(A)
+            return solvers.sparse_lu(A)
         except RuntimeError as err:  # exactly singular
             raise ValueError(
                 f"I - M is singular for {self.name}: some interior states never leave the interior at no cost "

@@ -5,7 +5,8 @@ All take an :class:`~hlmdp.lmdp.LMDP` and a task ``q_B`` and return desirabiliti
 for ``k`` tasks solved at once; ``z`` is then ``(n_states,)`` or ``(n_states, k)``.
 
 * :func:`direct`: ``z_I = (I - M)^{-1} N q_B`` with the sparse LU of ``I - M`` the LMDP caches
-  (:attr:`~hlmdp.lmdp.LMDP.factorisation`), reused for every further right-hand side.
+  (:attr:`~hlmdp.lmdp.LMDP.factorisation`, by :func:`sparse_lu`: diagonal pivots in a symmetric
+  minimum-degree ordering where that is stable), reused for every further right-hand side.
 * :func:`power_iteration`: the thesis' method, ``z_I <- M z_I + N q_B`` (the boundary block of ``G P`` is
   the identity, so ``z_B`` stays ``q_B``).
 * :func:`inverse_power_iteration`: power iteration on ``(delta I - G P)^{-1}`` (Eqn 4.11-4.12), rescaled
@@ -34,7 +35,7 @@ from hlmdp.solvers.iterative import (
     stationary_inverse_power,
     stationary_power,
 )
-from hlmdp.solvers.linear import bellman_residual, direct, factorise
+from hlmdp.solvers.linear import bellman_residual, direct, factorise, sparse_lu
 from hlmdp.solvers.log_space import log_bellman_residual, log_solve
 
 __all__ = [
@@ -52,6 +53,7 @@ __all__ = [
     "log_solve",
     "power_iteration",
     "solve",
+    "sparse_lu",
     "stationary_inverse_power",
     "stationary_power",
 ]

@@ -9,7 +9,6 @@ from collections.abc import Callable
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike
 
 from hlmdp.solvers._base import (
@@ -24,6 +23,17 @@ from hlmdp.solvers._base import (
     _prepare,
     _start,
 )
+from hlmdp.solvers.linear import sparse_lu
+
+POWER_CHECK_EVERY = 10  # power steps between convergence tests: the test costs about one sparse product
+
+
+def _relative_change(z_new: np.ndarray, z: np.ndarray) -> float:
+    """Largest ``|z_new - z| / |z_new|`` over the entries with normal ``z_new`` (0 when there are none)."""
+    normal = np.abs(z_new) >= TINY
+    if not normal.any():
+        return 0.0
+    return float(np.max(np.abs(z_new[normal] - z[normal]) / np.abs(z_new[normal])))
 
 
 def _iterate(
@@ -34,27 +44,50 @@ def _iterate(
     max_iter: int,
     history: list | None,
     what: str,
+    check_every: int = 1,
 ) -> np.ndarray:
     """Fixed-point loop shared by the power methods: ``z <- step(z)`` until the largest *relative* change
     ``|z_k - z_{k-1}| / z_k`` over the states with normal ``z_k`` is at most ``tol`` (what the policy
     ``u ~ p z`` needs: an absolute change says nothing where ``z`` is small); warns (``ConvergenceWarning``)
     at ``max_iter``. States whose ``z`` falls below the smallest normal float64 are left to the underflow
-    check. Appends each iterate to ``history``."""
-    for _ in range(max_iter):
+    check. Appends each iterate to ``history``.
+
+    The change is tested only at steps ``k`` that are multiples of ``check_every`` (and at ``max_iter``),
+    on the last step ``z_k - z_{k-1}`` as before: where the change falls monotonically (a contraction near
+    its fixed point) the loop stops at the first tested step at or after the one where a test every step
+    would have stopped, i.e. at most ``check_every - 1`` steps later, with ``z`` closer to the fixed point.
+    """
+    for k in range(1, max_iter + 1):
         z_new = step(z)
-        normal = np.abs(z_new) >= TINY
-        diff = np.abs(z_new - z)
-        change = float(np.max(diff[normal] / np.abs(z_new[normal]))) if normal.any() else 0.0
-        z = z_new
         if history is not None:
-            history.append(z.copy())
-        if change <= tol:
-            break
-    else:
-        warnings.warn(
-            f"{what} did not reach tol={tol:g} in {max_iter} steps", ConvergenceWarning, stacklevel=3
-        )
+            history.append(z_new.copy())
+        if (k % check_every == 0 or k == max_iter) and _relative_change(z_new, z) <= tol:
+            return z_new
+        z = z_new
+    warnings.warn(f"{what} did not reach tol={tol:g} in {max_iter} steps", ConvergenceWarning, stacklevel=3)
     return z
+
+
+def _check_every(check_every: int) -> int:
+    if isinstance(check_every, bool) or not isinstance(check_every, int | np.integer) or check_every < 1:
+        raise ValueError(
+            f"check_every must be a positive int (steps between convergence tests), got {check_every!r}"
+        )
+    return int(check_every)
+
+
+def _affine_step(M: sp.csr_matrix, b: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """``z -> M z + b`` with ``b`` added only on its non-zero rows (the states next to a goal): the same
+    floats as ``M @ z + b`` without a second pass over all ``n`` states."""
+    rows = np.flatnonzero(np.any(b != 0, axis=1) if b.ndim == 2 else b != 0)
+    b_rows = b[rows]
+
+    def step(z: np.ndarray) -> np.ndarray:
+        out = M @ z
+        out[rows] += b_rows
+        return out
+
+    return step
 
 
 def power_iteration(
@@ -66,23 +99,35 @@ def power_iteration(
     max_iter: int = 100_000,
     return_history: bool = False,
     on_underflow: str = "raise",
+    check_every: int = POWER_CHECK_EVERY,
 ):
     """``z`` by power iteration on ``z = G P z`` (thesis Sec. 4.4), starting from ``z_I = 1`` (A.2).
 
     Stops when the largest relative change ``|z_k - z_{k-1}| / z_k`` is at most ``tol`` (positive,
-    finite). Warns (``ConvergenceWarning``) at ``max_iter``; raises :class:`~hlmdp.solvers.UnderflowError` (or warns,
+    finite), tested every ``check_every`` steps (default :data:`POWER_CHECK_EVERY`; the test costs about
+    as much as a step, so the loop runs at about one sparse product per step): at most
+    ``check_every - 1`` steps after a test every step would stop (``check_every=1``). Warns
+    (``ConvergenceWarning``) at ``max_iter``; raises :class:`~hlmdp.solvers.UnderflowError` (or warns,
     ``on_underflow="warn"``) when ``z`` underflows where a goal is reachable. With ``return_history`` also
     returns the list of iterates ``z_I`` (including ``z0``).
     """
     tol = _check_tol(tol)
     _check_iters(max_iter)
+    check_every = _check_every(check_every)
     _check_on_underflow(on_underflow)
     q_B = _prepare(lm, q_B)
     b = lm.N @ q_B
     z = _start(lm, z0, b)
     history = [z.copy()] if return_history else None
-    M = lm.M
-    z = _iterate(lambda z: M @ z + b, z, tol=tol, max_iter=max_iter, history=history, what="power iteration")
+    z = _iterate(
+        _affine_step(lm.M, b),
+        z,
+        tol=tol,
+        max_iter=max_iter,
+        history=history,
+        what="power iteration",
+        check_every=check_every,
+    )
     _check_underflow(lm, z, b, what="power iteration", on_underflow=on_underflow, rtol=None)
     out = _full(lm, z, q_B)
     return (out, history) if return_history else out
@@ -107,7 +152,9 @@ def inverse_power_iteration(
     The error is multiplied by ``(delta - 1)(delta I - M)^{-1}`` each step, i.e. it contracts by
     ``max_mu |1 - delta| / |delta - mu|`` over the eigenvalues ``mu`` of ``M``. That is below 1 for every
     ``mu`` when ``delta > (1 + ||M||_inf) / 2`` (Gershgorin); smaller shifts can diverge and are refused.
-    Stops, warns and checks for underflow like :func:`power_iteration` (relative change at most ``tol``).
+    Stops, warns and checks for underflow like :func:`power_iteration` (relative change at most ``tol``),
+    but tests every step: a step is a triangular solve, far dearer than the test, and it converges in a
+    few steps. ``delta I - M`` is factorised by :func:`~hlmdp.solvers.sparse_lu`.
     """
     tol = _check_tol(tol)
     _check_on_underflow(on_underflow)
@@ -124,7 +171,7 @@ def inverse_power_iteration(
     b = lm.N @ q_B
     A = (delta * sp.identity(lm.n_interior, format="csc") - lm.M).tocsc()
     try:
-        lu = spla.splu(A)
+        lu = sparse_lu(A)
     except RuntimeError as err:
         raise ValueError(f"delta I - M is singular for {lm.name} at delta = {delta}") from err
     z = _start(lm, z0, b)

@@ -4,6 +4,7 @@ Bellman residual of any ``z`` (Eqn 2.12, 3.4-3.5)."""
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike
 
@@ -16,6 +17,57 @@ from hlmdp.solvers._base import (
     _prepare,
     _relative_gap,
 )
+
+PIVOT_BACKWARD_TOL = 1e-11  # backward error above which a diagonal-pivot LU is refused (round-off is ~1e-16)
+
+
+def _backward_error(A: sp.csc_matrix, lu: spla.SuperLU) -> float:
+    """Normwise backward error ``||A x - b|| / (||A|| ||x|| + ||b||)`` (inf-norms) of ``lu`` on one probe.
+
+    ``b = A x_0`` for a fixed ``x_0`` with entries in ``[1, 2)``: a stable LU gives round-off (~1e-16 times a
+    small factor); element growth from a tiny pivot taken without interchange shows up as a large error.
+    One triangular solve and two products, cheap next to the factorisation."""
+    n = A.shape[0]
+    x0 = 1.0 + (np.arange(n) % 97) / 97.0
+    b = A @ x0
+    with np.errstate(all="ignore"):
+        x = lu.solve(b)
+        r = float(np.max(np.abs(A @ x - b), initial=0.0))
+        norm_A = float(np.max(np.asarray(abs(A).sum(axis=1)), initial=0.0))
+        scale = norm_A * float(np.max(np.abs(x), initial=0.0)) + float(np.max(np.abs(b), initial=0.0))
+    return r / scale if scale > 0 else (0.0 if r == 0 else np.inf)
+
+
+def _diagonally_dominant(A: sp.csc_matrix) -> bool:
+    """``|a_ii| >= sum_{j != i} |a_ij|`` in every row (to round-off), by one pass over the entries."""
+    d = np.abs(A.diagonal())
+    off = np.asarray(abs(A).sum(axis=1)).ravel() - d
+    return bool(np.all(d - off >= -1e-12 * (d + off)))
+
+
+def sparse_lu(A: sp.spmatrix) -> spla.SuperLU:
+    """Sparse LU of a square matrix, with diagonal pivots in a symmetric ordering wherever that is stable.
+
+    First a minimum-degree ordering of ``A + A^T`` with diagonal pivots (SuperLU's ``MMD_AT_PLUS_A``,
+    ``diag_pivot_thresh=0``, ``SymmetricMode``): on the grid-like graphs of the LMDP it fills in about half
+    as much as the default column ordering with partial pivoting, so it is faster and smaller. Gaussian
+    elimination without interchanges is stable (element growth at most 2) on a matrix diagonally dominant
+    by rows, which ``I - M`` always is (``M = diag(q_I) P_II`` is substochastic, Eqn 3.4-3.5); such a matrix
+    is used as factorised. Any other matrix is checked: if the diagonal-pivot factorisation fails or its
+    backward error on a probe exceeds :data:`PIVOT_BACKWARD_TOL` (a tiny pivot taken without
+    interchange), SuperLU's default ``COLAMD`` ordering with threshold partial pivoting is used instead.
+
+    Raises:
+        RuntimeError: from SuperLU when ``A`` is exactly singular under partial pivoting too.
+    """
+    A = sp.csc_matrix(A)
+    try:
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    except RuntimeError:  # a zero column: partial pivoting says whether A is singular
+        lu = None
+    if lu is not None and (_diagonally_dominant(A) or _backward_error(A, lu) <= PIVOT_BACKWARD_TOL):
+        return lu
+    return spla.splu(A)
 
 
 def factorise(lm: LMDPLike) -> spla.SuperLU:
