@@ -34,8 +34,10 @@ def _tiny_diagonal(n: int = 50, d: float = 1e-14) -> sp.csc_matrix:
 def test_lmdp_factorisation_uses_diagonal_pivots_and_matches_partial_pivoting(name):
     lm = DOMAINS[name]()
     lu = lm.factorisation
-    np.testing.assert_array_equal(lu.perm_r, lu.perm_c)  # symmetric mode: no row interchanges
     A = (sp.identity(lm.n_interior, format="csc") - lm.M).tocsc()
+    sym = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    np.testing.assert_array_equal(lu.perm_c, sym.perm_c)  # the minimum-degree ordering of A + A^T ...
+    np.testing.assert_array_equal(lu.perm_r, lu.perm_c)  # ... with diagonal pivots, no row interchanges
     rng = np.random.default_rng(0)
     B = np.column_stack([lm.N @ np.ones(lm.n_boundary), rng.random(lm.n_interior)])
     X, X_old = lu.solve(B), spla.splu(A).solve(B)
