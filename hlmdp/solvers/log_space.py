@@ -166,41 +166,55 @@ def _rescaled_solve(A: sp.csr_matrix, log_a: np.ndarray, log_g: np.ndarray, x: n
 
 
 def _scaled_direct_log(
-    M: sp.csr_matrix, log_b: np.ndarray, R: np.ndarray, max_rounds: int
+    M: sp.csr_matrix, log_b: np.ndarray, R: np.ndarray, max_rounds: int, x: np.ndarray | None = None
 ) -> tuple[np.ndarray, int]:
     """``log z`` on the reachable states ``R`` by sparse direct solves of a diagonally rescaled system.
 
     With a potential ``x`` (``z = e^x y``), ``(I - M) z = b`` becomes ``(I - S) y = b e^{-x}`` with
     ``S = diag(e^{-x}) M diag(e^x)``, a similarity transform: exact, one sparse LU. ``x`` is the
-    most-likely-path potential (Dijkstra on ``-log M``), so ``S_ij = M_ij e^{x_j - x_i} <= 1`` and the
-    right-hand side is at most 1: nothing underflows, and ``y >= 1`` is the factor by which all paths
-    outweigh the likeliest one. That factor grows with the distance to the goal (about ``e^0.6`` per nat
-    of potential on open grids) and leaves float64 past ``e^709``: when the potential spans more than
-    ``2 * BAND`` nats, the states are first solved in bands of ``BAND`` nats outward from the goal, each with
-    the bands before it as boundary and the states beyond it left out (a sub-solution within a few nats
-    of ``log z``), and that sub-solution is the potential of one final rescaled solve of the whole
-    system. Returns ``log z`` on ``R`` (``nan`` where a solve overflowed) and the number of LUs.
+    most-likely-path potential (Dijkstra on ``-log M``; given by the caller, or computed on ``R``), so
+    ``S_ij = M_ij e^{x_j - x_i} <= 1`` and the right-hand side is at most 1: nothing underflows, and
+    ``y >= 1`` is the factor by which all paths outweigh the likeliest one. That factor grows with the
+    distance to the goal (about ``e^0.5`` per nat of potential on open grids) and leaves float64 past
+    ``e^709``, so one rescaled solve is used only when the potential spans at most ``BAND`` nats. Beyond
+    that the states are first solved in bands of ``BAND`` nats outward from the goal, each with the
+    bands before it as boundary and the states beyond it left out (a sub-solution within a few nats of
+    ``log z``), and that sub-solution is the potential of one final rescaled solve of the whole system.
+    Once the states left span at most ``BAND`` nats of their own most-likely-path potential (towards the
+    goal and the solved bands), one band would hold them all: their potential goes straight into the
+    final solve, where their ``y`` stays below ``e^709`` as in a band solve, and their own band's LU is
+    skipped. A band is narrowed to ``span - 0.75 BAND`` nats when the states left span less than
+    ``1.75 BAND``: the rest then spans about ``0.75 BAND`` plus the rise of ``log z`` over the band's own
+    potential (about half the band's width on open grids), so it fits one band and skips its LU. Returns
+    ``log z`` on ``R`` (``nan`` where a solve overflowed) and the number of LUs.
     """
     sub = M[R][:, R].tocsr()
     sub.eliminate_zeros()
     sub.sort_indices()
     log_data = np.log(sub.data)
     log_bR = log_b[R]
-    dist, shift = _most_likely_path_potential(sub, np.isfinite(log_bR).astype(float), log_bR)
-    x = shift - dist
-    if float(np.max(x) - np.min(x)) <= 2 * BAND or max_rounds < 2:
+    if x is None:
+        dist, shift = _most_likely_path_potential(sub, np.isfinite(log_bR).astype(float), log_bR)
+        x = shift - dist
+    if float(np.max(x) - np.min(x)) <= BAND or max_rounds < 2:
         return _rescaled_solve(sub, log_data, log_bR, x), 1
     known = np.zeros(R.size, dtype=bool)
     pot = np.full(R.size, -np.inf)
     rounds = 0
     while not known.all() and rounds < max_rounds - 1:
-        rounds += 1
         U = np.flatnonzero(~known)
         gl = _log_goal_mass(sub, log_data, log_bR, known, pot, U) if known.any() else log_bR[U]
         A = sub[U][:, U].tocsr()
         d, sh = _most_likely_path_potential(A, np.isfinite(gl).astype(float), gl)
         xu = sh - d
-        band = np.flatnonzero(xu >= np.max(xu) - BAND)
+        span = float(np.max(xu) - np.min(xu))
+        if known.any() and span <= BAND:
+            pot[U] = xu  # the rest fits in one band: no LU of its own
+            known[U] = True
+            break
+        rounds += 1
+        width = min(BAND, span - 0.75 * BAND)  # near the end: leave one band, less its rise, unsolved
+        band = np.flatnonzero(xu >= np.max(xu) - width)
         Ab = A[band][:, band].tocsr()
         yb = _rescaled_solve(Ab, np.log(Ab.data), gl[band], xu[band])
         yb = np.where(np.isfinite(yb), yb, xu[band])  # still a sub-solution where the band overflowed
@@ -282,7 +296,7 @@ def log_solve(
     R = np.flatnonzero(reach)
     x = shift - dist[reach]
     if method in ("auto", "scaled"):
-        x_scaled, _ = _scaled_direct_log(M, log_b, R, max_rounds=max_iter)
+        x_scaled, _ = _scaled_direct_log(M, log_b, R, max_rounds=max_iter, x=x)
         if np.all(np.isfinite(x_scaled)):
             x = x_scaled
         elif method == "scaled":

@@ -9,7 +9,7 @@ import scipy.sparse.linalg as spla
 
 from hlmdp import LMDP, solvers
 from hlmdp.domains import corridor, four_rooms, grid, ring
-from hlmdp.solvers import iterative, linear
+from hlmdp.solvers import iterative, linear, log_space
 
 DOMAINS = {
     "four_rooms": four_rooms,
@@ -130,3 +130,42 @@ def test_affine_step_gives_the_same_floats_as_the_full_sum():
         b = lm.N @ q_B
         z = rng.random(b.shape)
         np.testing.assert_array_equal(iterative._affine_step(lm.M, b)(z), lm.M @ z + b)
+
+
+def _record_rescaled_solves(monkeypatch) -> list:
+    calls = []
+    real = log_space._rescaled_solve
+
+    def spy(A, log_a, log_g, x):
+        calls.append((A.shape[0], float(np.max(x) - np.min(x))))
+        return real(A, log_a, log_g, x)
+
+    monkeypatch.setattr(log_space, "_rescaled_solve", spy)
+    return calls
+
+
+def test_log_solve_skips_the_lu_of_a_last_band(monkeypatch):
+    lm = corridor(20_000)  # log z falls to about -15,700: ~18 bands of BAND nats
+    q_B = lm.goal([0])
+    ref = lm.log_solve(q_B, method="newton", tol=1e-12)
+    calls = _record_rescaled_solves(monkeypatch)
+    x = lm.log_solve(q_B, method="scaled")
+    *bands, final = calls
+    assert final[0] == lm.n_interior and len(bands) >= 2
+    assert sum(size for size, _ in bands) < lm.n_interior  # the farthest states were in no band's LU
+    assert all(span <= log_space.BAND for _, span in bands)
+    np.testing.assert_allclose(x[: lm.n_interior], ref[: lm.n_interior], rtol=1e-12, atol=1e-8)
+
+
+def test_log_solve_uses_one_rescaled_solve_only_within_one_band(monkeypatch):
+    lm = grid(["." * 40] * 40, cost=15.0)  # the potential spans ~1300 nats, between one and two bands
+    q_B = lm.goal([0])
+    ref = lm.log_solve(q_B, method="newton", tol=1e-12)
+    calls = _record_rescaled_solves(monkeypatch)
+    x = lm.log_solve(q_B)
+    assert (
+        log_space.BAND < float(np.max(x[: lm.n_interior]) - np.min(x[: lm.n_interior])) < 2 * log_space.BAND
+    )
+    assert len(calls) >= 2 and all(span <= log_space.BAND for _, span in calls[:-1])
+    np.testing.assert_allclose(x[: lm.n_interior], ref[: lm.n_interior], rtol=1e-12, atol=1e-8)
+    assert lm.residual(x, q_B, log=True) < 1e-9
