@@ -29,11 +29,20 @@ POWER_CHECK_EVERY = 10  # power steps between convergence tests: the test costs 
 
 
 def _relative_change(z_new: np.ndarray, z: np.ndarray) -> float:
-    """Largest ``|z_new - z| / |z_new|`` over the entries with normal ``z_new`` (0 when there are none)."""
-    normal = np.abs(z_new) >= TINY
-    if not normal.any():
-        return 0.0
-    return float(np.max(np.abs(z_new[normal] - z[normal]) / np.abs(z_new[normal])))
+    """Largest ``|z_new - z| / |z_new|`` over the entries with normal ``z_new`` (0 when there are none).
+
+    In place on two temporaries, with no boolean-indexed copies where every entry is normal."""
+    scale = np.abs(z_new)
+    d = np.subtract(z_new, z)
+    np.abs(d, out=d)
+    normal = scale >= TINY
+    if not normal.all():
+        if not normal.any():
+            return 0.0
+        d[~normal] = 0.0
+        scale[~normal] = 1.0
+    np.divide(d, scale, out=d)
+    return float(np.max(d))
 
 
 def _iterate(

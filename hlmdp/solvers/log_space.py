@@ -213,7 +213,7 @@ def _scaled_direct_log(
             known[U] = True
             break
         rounds += 1
-        width = min(BAND, span - 0.75 * BAND)  # near the end: leave one band, less its rise, unsolved
+        width = min(BAND, max(span - 0.75 * BAND, 0.25 * BAND))  # near the end: one band left unsolved
         band = np.flatnonzero(xu >= np.max(xu) - width)
         Ab = A[band][:, band].tocsr()
         yb = _rescaled_solve(Ab, np.log(Ab.data), gl[band], xu[band])
