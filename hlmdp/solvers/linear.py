@@ -19,6 +19,7 @@ from hlmdp.solvers._base import (
 )
 
 PIVOT_BACKWARD_TOL = 1e-11  # backward error above which a diagonal-pivot LU is refused (round-off is ~1e-16)
+DIAGONAL_PIVOT_MIN_N = 10_000  # below this many rows the LU takes milliseconds either way: SuperLU's defaults
 
 
 def _backward_error(A: sp.csc_matrix, lu: spla.SuperLU) -> float:
@@ -56,11 +57,15 @@ def sparse_lu(A: sp.spmatrix) -> spla.SuperLU:
     is used as factorised. Any other matrix is checked: if the diagonal-pivot factorisation fails or its
     backward error on a probe exceeds :data:`PIVOT_BACKWARD_TOL` (a tiny pivot taken without
     interchange), SuperLU's default ``COLAMD`` ordering with threshold partial pivoting is used instead.
+    Matrices with fewer than :data:`DIAGONAL_PIVOT_MIN_N` rows (every thesis domain; their LU takes
+    milliseconds either way) get SuperLU's defaults directly, so their solutions keep the floats they had.
 
     Raises:
         RuntimeError: from SuperLU when ``A`` is exactly singular under partial pivoting too.
     """
     A = sp.csc_matrix(A)
+    if A.shape[0] < DIAGONAL_PIVOT_MIN_N:
+        return spla.splu(A)
     try:
         lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     except RuntimeError:  # a zero column: partial pivoting says whether A is singular

@@ -30,9 +30,21 @@ def _tiny_diagonal(n: int = 50, d: float = 1e-14) -> sp.csc_matrix:
     return sp.diags([np.ones(n - 1), np.full(n, d), np.ones(n - 1)], [-1, 0, 1], format="csc")
 
 
-@pytest.mark.parametrize("name", sorted(DOMAINS))
+LARGE = {  # at least DIAGONAL_PIVOT_MIN_N interior states
+    "grid": lambda: grid(["." * 100] * 100),
+    "ring": lambda: ring(10_000),
+    "drift": lambda: corridor(10_000, drift=(6 / 9, 2 / 9, 1 / 9)),
+}
+
+
+def _large_grid_system() -> sp.csc_matrix:
+    return (sp.identity(10_000, format="csc") - LARGE["grid"]().M).tocsc()
+
+
+@pytest.mark.parametrize("name", sorted(LARGE))
 def test_lmdp_factorisation_uses_diagonal_pivots_and_matches_partial_pivoting(name):
-    lm = DOMAINS[name]()
+    lm = LARGE[name]()
+    assert lm.n_interior >= linear.DIAGONAL_PIVOT_MIN_N
     lu = lm.factorisation
     A = (sp.identity(lm.n_interior, format="csc") - lm.M).tocsc()
     sym = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
@@ -47,8 +59,18 @@ def test_lmdp_factorisation_uses_diagonal_pivots_and_matches_partial_pivoting(na
     np.testing.assert_allclose(X, X_old, rtol=1e-12)
 
 
+@pytest.mark.parametrize("name", sorted(DOMAINS))
+def test_small_lmdps_keep_superlus_defaults_and_their_floats(name):
+    lm = DOMAINS[name]()
+    assert lm.n_interior < linear.DIAGONAL_PIVOT_MIN_N
+    A = (sp.identity(lm.n_interior, format="csc") - lm.M).tocsc()
+    b = lm.N @ np.ones(lm.n_boundary)
+    np.testing.assert_array_equal(lm.factorisation.solve(b), spla.splu(A).solve(b))
+    np.testing.assert_array_equal(lm.factorisation.perm_c, spla.splu(A).perm_c)
+
+
 def test_sparse_lu_falls_back_to_partial_pivoting_on_tiny_pivots():
-    A = _tiny_diagonal()
+    A = _tiny_diagonal(linear.DIAGONAL_PIVOT_MIN_N)
     b = A @ np.linspace(1.0, 2.0, A.shape[0])
     sym = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     assert _backward(A, sym.solve(b), b) > 1e-6  # the matrix really needs interchanges
@@ -62,9 +84,9 @@ def test_sparse_lu_skips_the_probe_only_for_diagonally_dominant_matrices(monkeyp
     calls = []
     real = linear._backward_error
     monkeypatch.setattr(linear, "_backward_error", lambda A, lu: calls.append(1) or real(A, lu))
-    solvers.sparse_lu(sp.identity(20, format="csc") - four_rooms().M[:20, :20])
+    solvers.sparse_lu(_large_grid_system())
     assert not calls
-    solvers.sparse_lu(_tiny_diagonal())
+    solvers.sparse_lu(_tiny_diagonal(linear.DIAGONAL_PIVOT_MIN_N))
     assert calls
 
 
