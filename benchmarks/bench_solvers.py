@@ -16,7 +16,7 @@ Rows (``python -m benchmarks --only solvers``; ``--quick`` runs the smallest siz
 * ``power step n=<N>``: one step of the power loop (``z <- M z + b`` and its convergence test every
   :data:`hlmdp.solvers.iterative.POWER_CHECK_EVERY` steps) against one sparse product ``M @ z``
   (``baseline``: the ratio is SpMV time / step time, target >= 1 / 1.2); the note also gives the previous
-  loop (test every step, ``M @ z + b``) per step in SpMV units. In-process, medians of 3.
+  loop (test every step, ``M @ z + b``) per step in SpMV units. In-process, medians of 5 interleaved runs.
 
 ``ratio`` = baseline / value throughout (a speed-up above 1).
 """
@@ -249,27 +249,31 @@ def _median_time(fn, repeats: int = 3) -> float:
     return float(np.median(times))
 
 
-def _power_row(side: int, steps: int) -> dict:
+def _power_row(side: int, steps: int, repeats: int = 5) -> dict:
     lm = _open_grid(side)
     M, b = lm.M, lm.N @ lm.goal([0])
     z0 = np.ones(lm.n_interior)
     tol = 1e-300  # never reached: every run takes ``steps`` steps
+    step = iterative._affine_step(M, b)
+    every = iterative.POWER_CHECK_EVERY
 
     def spmv() -> None:
         for _ in range(steps):
             M @ z0
 
-    t_spmv = _median_time(spmv)
-    step = iterative._affine_step(M, b)
-    every = iterative.POWER_CHECK_EVERY
+    def new() -> None:
+        iterative._iterate(step, z0, tol=tol, max_iter=steps, history=None, what="power", check_every=every)
+
+    def old() -> None:
+        _old_iterate(lambda z: M @ z + b, z0, tol=tol, max_iter=steps)
+
+    times = {f: [] for f in (spmv, new, old)}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        t_new = _median_time(
-            lambda: iterative._iterate(
-                step, z0, tol=tol, max_iter=steps, history=None, what="power", check_every=every
-            )
-        )
-    t_old = _median_time(lambda: _old_iterate(lambda z: M @ z + b, z0, tol=tol, max_iter=steps))
+        for _ in range(repeats):  # interleaved, so that a change of the machine's load hits all three
+            for f in times:
+                times[f].append(_median_time(f, 1))
+    t_spmv, t_new, t_old = (float(np.median(times[f])) for f in (spmv, new, old))
     return {
         "name": f"power step n={side * side}",
         "value": t_new / steps,
@@ -278,7 +282,7 @@ def _power_row(side: int, steps: int) -> dict:
         "ratio": t_spmv / t_new,
         "note": (
             f"step = {t_new / t_spmv:.2f} SpMV (previous loop {t_old / t_spmv:.2f} SpMV, "
-            f"{t_old / t_new:.2f}x slower); {steps} steps, medians of 3"
+            f"{t_old / t_new:.2f}x slower); {steps} steps, medians of {repeats} interleaved"
         ),
     }
 
