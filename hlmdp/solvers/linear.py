@@ -1,5 +1,6 @@
-"""First-exit linear solves: ``z_I = (I - M)^{-1} N q_B`` by the LMDP's cached sparse LU, and the
-Bellman residual of any ``z`` (Eqn 2.12, 3.4-3.5)."""
+"""First-exit linear solves: ``z_I = (I - M)^{-1} N q_B`` by the LMDP's cached sparse LU, the sparse LU
+itself (:func:`sparse_lu`: diagonal pivots in a symmetric ordering where that is stable), and the Bellman
+residual of any ``z`` (Eqn 2.12, 3.4-3.5)."""
 
 from __future__ import annotations
 
