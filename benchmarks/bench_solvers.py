@@ -11,7 +11,8 @@ Rows (``python -m benchmarks --only solvers``; ``--quick`` runs the smallest siz
   ``||(I - M) z - b||_inf / ||b||_inf``. Medians of ``repeats`` subprocesses.
 * ``log_solve n=<N>``: :func:`hlmdp.solvers.log_solve` (default ``"auto"``) with one corner goal, where ``z``
   underflows float64 and the potential spans several bands, against the previous band rule (one rescaled
-  solve up to two bands, bands of ``BAND`` nats to the last state, the start potential computed twice);
+  solve up to two bands, which overflows on open grids and falls back to Newton, the start potential
+  computed twice);
   the note gives the number of rescaled LUs and ``max |log z - log z_old|``.
 * ``power step n=<N>``: one step of the power loop (``z <- M z + b`` and its convergence test every
   :data:`hlmdp.solvers.iterative.POWER_CHECK_EVERY` steps) against one sparse product ``M @ z``

@@ -180,13 +180,10 @@ def _scaled_direct_log(
     that the states are first solved in bands of ``BAND`` nats outward from the goal, each with the
     bands before it as boundary and the states beyond it left out (a sub-solution within a few nats of
     ``log z``), and that sub-solution is the potential of one final rescaled solve of the whole system.
-    Once the states left span at most ``BAND`` nats of their own most-likely-path potential (towards the
-    goal and the solved bands), one band would hold them all: their potential goes straight into the
-    final solve, where their ``y`` stays below ``e^709`` as in a band solve, and their own band's LU is
-    skipped. A band is narrowed to ``span - 0.75 BAND`` nats when the states left span less than
-    ``1.75 BAND``: the rest then spans about ``0.75 BAND`` plus the rise of ``log z`` over the band's own
-    potential (about half the band's width on open grids), so it fits one band and skips its LU. Returns
-    ``log z`` on ``R`` (``nan`` where a solve overflowed) and the number of LUs.
+    A potential spanning more than one band gets no single rescaled solve: on open grids ``y`` overflows
+    from about 1,350 nats, and the fallback to Newton's method is several times slower than the bands
+    (a band rule that left the last band's LU out measured slower at 10^6 states). Returns ``log z`` on ``R`` (``nan`` where a solve overflowed) and the
+    number of LUs.
     """
     sub = M[R][:, R].tocsr()
     sub.eliminate_zeros()
@@ -207,14 +204,8 @@ def _scaled_direct_log(
         A = sub[U][:, U].tocsr()
         d, sh = _most_likely_path_potential(A, np.isfinite(gl).astype(float), gl)
         xu = sh - d
-        span = float(np.max(xu) - np.min(xu))
-        if known.any() and span <= BAND:
-            pot[U] = xu  # the rest fits in one band: no LU of its own
-            known[U] = True
-            break
         rounds += 1
-        width = min(BAND, max(span - 0.75 * BAND, 0.25 * BAND))  # near the end: one band left unsolved
-        band = np.flatnonzero(xu >= np.max(xu) - width)
+        band = np.flatnonzero(xu >= np.max(xu) - BAND)
         Ab = A[band][:, band].tocsr()
         yb = _rescaled_solve(Ab, np.log(Ab.data), gl[band], xu[band])
         yb = np.where(np.isfinite(yb), yb, xu[band])  # still a sub-solution where the band overflowed

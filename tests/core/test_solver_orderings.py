@@ -166,19 +166,6 @@ def _record_rescaled_solves(monkeypatch) -> list:
     return calls
 
 
-def test_log_solve_skips_the_lu_of_a_last_band(monkeypatch):
-    lm = corridor(20_000)  # log z falls to about -15,700: ~18 bands of BAND nats
-    q_B = lm.goal([0])
-    ref = lm.log_solve(q_B, method="newton", tol=1e-12)
-    calls = _record_rescaled_solves(monkeypatch)
-    x = lm.log_solve(q_B, method="scaled")
-    *bands, final = calls
-    assert final[0] == lm.n_interior and len(bands) >= 2
-    assert sum(size for size, _ in bands) < lm.n_interior  # the farthest states were in no band's LU
-    assert all(span <= log_space.BAND for _, span in bands)
-    np.testing.assert_allclose(x[: lm.n_interior], ref[: lm.n_interior], rtol=1e-12, atol=1e-8)
-
-
 def test_log_solve_uses_one_rescaled_solve_only_within_one_band(monkeypatch):
     lm = grid(["." * 40] * 40, cost=15.0)  # the potential spans ~1300 nats, between one and two bands
     q_B = lm.goal([0])
