@@ -47,11 +47,11 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numpy.typing import ArrayLike
 
 from hlmdp.solvers._base import TINY, ConvergenceWarning, _check_iters, _check_tol
 
@@ -94,7 +94,9 @@ class AverageCost:
         return -self.lam * self.log_eta
 
 
-def _check(P: Any, cost: Any, lam: Any) -> tuple[sp.csr_matrix, np.ndarray, float]:
+def _check(
+    P: ArrayLike | sp.spmatrix, cost: ArrayLike, lam: object
+) -> tuple[sp.csr_matrix, np.ndarray, float]:
     """``P`` as CSR (square, finite, non-negative, rows summing to at most 1), ``cost`` ``(n,)`` finite and
     ``lam > 0``; ``ValueError`` naming what is wrong otherwise."""
     P = sp.csr_matrix(P, dtype=np.float64, copy=True)
@@ -199,8 +201,8 @@ def _eigenvalue(P: sp.csr_matrix, log_q: np.ndarray, x: np.ndarray) -> float:
 
 
 def average_cost(
-    P: Any,
-    cost: Any,
+    P: ArrayLike | sp.spmatrix,
+    cost: ArrayLike,
     *,
     lam: float = 1.0,
     method: str = "power",
@@ -226,14 +228,7 @@ def average_cost(
     P, cost, lam = _check(P, cost, lam)
     tol = _check_tol(tol)
     _check_iters(max_iter)
-    if (
-        isinstance(shift, bool)
-        or not isinstance(shift, int | float | np.integer | np.floating)
-        or not 0 <= shift < np.inf
-    ):
-        raise ValueError(f"shift must be a finite number >= 0, got {shift!r}")
-    if method not in AVERAGE_METHODS:
-        raise ValueError(f"method must be one of {AVERAGE_METHODS}, got {method!r}")
+    _check_method_and_shift(method, shift)
     log_q = -cost / lam
     it_log = 0
     if method == "log_power":
@@ -261,6 +256,18 @@ def average_cost(
     return AverageCost(x, z, _eigenvalue(P, log_q, x), lam, it_total, method)
 
 
+def _check_method_and_shift(method: str, shift: float) -> None:
+    """``method`` one of :data:`AVERAGE_METHODS`, ``shift`` a finite number ``>= 0``; ``ValueError`` otherwise."""
+    if (
+        isinstance(shift, bool)
+        or not isinstance(shift, int | float | np.integer | np.floating)
+        or not 0 <= shift < np.inf
+    ):
+        raise ValueError(f"shift must be a finite number >= 0, got {shift!r}")
+    if method not in AVERAGE_METHODS:
+        raise ValueError(f"method must be one of {AVERAGE_METHODS}, got {method!r}")
+
+
 def _arpack(G: sp.csr_matrix) -> np.ndarray:
     """ARPACK's principal eigenvector of ``G`` (non-negative, max 1), or ones if it does not converge."""
     try:
@@ -271,7 +278,7 @@ def _arpack(G: sp.csr_matrix) -> np.ndarray:
     return z / z.max() if z.max() > 0 else np.ones(G.shape[0])
 
 
-def average_cost_residual(P: Any, cost: Any, solution: AverageCost) -> float:
+def average_cost_residual(P: ArrayLike | sp.spmatrix, cost: ArrayLike, solution: AverageCost) -> float:
     """``max |log eta + log z - log q - log(P z)|`` over the states with ``z > 0``, computed in log space.
 
     The relative error of ``diag(q) P z = eta z`` to first order, meaningful however small ``z`` is; a
@@ -288,7 +295,9 @@ def average_cost_residual(P: Any, cost: Any, solution: AverageCost) -> float:
     return float(np.max(np.abs(solution.log_eta + x[live] - g[live]), initial=0.0))
 
 
-def finite_horizon(P: Any, cost: Any, *, lam: float = 1.0, steps: int) -> AverageCost:
+def finite_horizon(
+    P: ArrayLike | sp.spmatrix, cost: ArrayLike, *, lam: float = 1.0, steps: int
+) -> AverageCost:
     """The finite-horizon desirability ``z = (diag(q) P)**steps 1`` of a per-state cost (no final cost).
 
     ``z`` is rescaled to ``max z = 1`` after every step (a scale leaves ``u* ∝ p z`` unchanged); where it

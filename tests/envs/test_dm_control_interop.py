@@ -84,8 +84,8 @@ def test_the_adapter_on_a_given_environment_seeds_as_suite_load():
     assert flat.observation_space.shape == flat.reset(seed=0)[0].shape
     with pytest.raises(TypeError, match="must be a dm_control Environment"):
         DMControlEnv(environment=object())
-    with pytest.raises(ValueError, match="reacher and point_mass only"):
-        DMControlEnv(environment=suite.load("cartpole", "swingup"))
+    with pytest.raises(ValueError, match="defined for reacher, point_mass, pendulum, cartpole, acrobot only"):
+        DMControlEnv(environment=suite.load("cheetah", "run"))  # the swing-ups have the layout too
 
 
 def test_evaluate_runs_a_suite_environment():
