@@ -5,7 +5,7 @@ The thesis solves *first-exit* LMDPs throughout (``z = G P z`` with goal boundar
 computation of optimal actions", PNAS 106: 11478) for tasks with a per-state cost and no terminal goal
 (swing up and balance, reach and stay). With passive dynamics ``p(s'|s)``, a state cost ``cost(s)`` and
 the control cost ``lam * KL(u(.|s) || p(.|s))`` of every step, the optimal average cost per step ``c`` and
-the differential cost-to-go ``v`` satisfy
+the differential cost-to-go ``v`` satisfy::
 
     c + v(s) = cost(s) - lam * log sum_s' p(s'|s) exp(-v(s') / lam),
 
