@@ -382,7 +382,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         _check_id(args.env_id)
         _check_counts(args)
-        if args.json:
+        if args.json is not None:  # '' too: an empty path is refused, not ignored
             output_file(args.json, what="--json file")  # before the run, not after it
         options = _options(getattr(args, "options", None))
         env_kwargs = _options(getattr(args, "env_kwargs", None), "--env-kwargs")

@@ -31,6 +31,7 @@ import json
 import os
 import pickle
 import signal
+import socket
 import sys
 import warnings
 from collections.abc import Callable, Iterable, Mapping
@@ -276,6 +277,25 @@ def _call(fn: Callable[[T], R], quiet: bool, x: T) -> R:
         return fn(x)
 
 
+# How long a cluster address may take to accept a TCP connection before it counts as not answering.
+CONNECT_TIMEOUT_S = 10.0
+
+
+def _check_reachable(address: str, kind: str) -> None:
+    """``ConnectionError`` naming ``address`` unless its ``host:port`` (after any ``scheme://``) accepts a TCP
+    connection within :data:`CONNECT_TIMEOUT_S`; an address without a port is left to the cluster client."""
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection(
+            (host.strip("[]") or "127.0.0.1", int(port)), timeout=CONNECT_TIMEOUT_S
+        ).close()
+    except OSError as err:
+        raise ConnectionError(f"cannot connect to the {kind} cluster at {address}: {err}") from None
+
+
 def init_ray(backend: Backend | str = "ray") -> bool:
     """Connect to the Ray cluster at ``backend.address``, or start a local one of ``backend.workers`` CPUs
     (default all cores), unless Ray is already initialised in this process; True if this call started it
@@ -295,6 +315,7 @@ def init_ray(backend: Backend | str = "ray") -> bool:
         return False
     env = dict.fromkeys(_THREAD_VARS, "1")
     if backend.address:
+        _check_reachable(backend.address, "ray")  # ray.init retries an unreachable GCS for minutes
         kw = {"address": backend.address}
     else:  # a local cluster on loopback; its workers see the driver's import path
         kw = {"num_cpus": backend.workers or os.cpu_count(), "_node_ip_address": "127.0.0.1"}
