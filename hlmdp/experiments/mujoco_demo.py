@@ -391,7 +391,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="NMF rank of subtasks distilled from the full task basis (default the scene's; 0: none)")  # fmt: skip
     p.add_argument("--hold-seconds", type=float, default=4.0,
                    help="reachers: length of each reach-and-hold episode (default 4)")  # fmt: skip
-    p.add_argument("--nthread", type=int, default=None, help="rollout threads (default min(2, cpus))")
+    p.add_argument(
+        "--nthread",
+        type=int,
+        default=None,
+        help="rollout threads (default min(2, cpus); 0 or 1: in this thread)",
+    )
     add_backend_arguments(p, what="the graph's sampling")
     p.add_argument("--no-video", action="store_true", help="skip MP4/GIF rendering")
     p.add_argument(
