@@ -121,8 +121,13 @@ class CellGraph:
         return np.searchsorted(self._pair, key, "left"), np.searchsorted(self._pair, key, "right")
 
     def locate(self, qpos: np.ndarray) -> np.ndarray:
-        """``(E,)`` interior state of each true ``(E, nq)`` position (wall landings -> nearest free cell)."""
-        return self.space.locate(np.atleast_2d(qpos))[0]
+        """``(E,)`` interior state of each true ``(E, nq)`` position (wall landings -> nearest free cell);
+        ``ValueError`` naming the first row with a NaN or inf (no cell holds it)."""
+        q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+        bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
+        if bad.size:
+            raise ValueError(f"qpos must be finite: row {bad[0]} is {q[bad[0]].tolist()}")
+        return self.space.locate(q)[0]
 
     # ------------------------------------------------------------------------------------- tasks
     def region_cells(self, region: Region) -> np.ndarray:

@@ -175,3 +175,12 @@ def test_choose_controls_and_the_policy_refuse_nan_states(setup):
         MuJoCoLMDPPolicy(g, reacher=True, radius=np.inf)
     with pytest.raises(ValueError, match=r"radius must be a finite number > 0, got nan"):
         MuJoCoLMDPPolicy(g, reacher=True, radius=np.nan)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_locate_refuses_a_position_no_cell_holds(tiny_graph, bad):
+    q = np.zeros((3, tiny_graph.model.nq))
+    q[1, 0] = bad
+    with pytest.raises(ValueError, match=r"qpos must be finite: row 1 is"):
+        tiny_graph.locate(q)
+    assert tiny_graph.locate(q[[0, 2]]).shape == (2,)  # finite rows still located
