@@ -332,6 +332,9 @@ def _options(text: str | None, flag: str = "--options") -> dict | None:
         raise ValueError(f"{flag} must be a JSON object: {err}") from None
     if not isinstance(opts, dict):
         raise ValueError(f"{flag} must be a JSON object, got {text!r}")
+    steps = opts.get("max_episode_steps")  # gymnasium's TimeLimit takes any number and truncates at once
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
+        raise ValueError(f"{flag}: max_episode_steps must be an integer >= 1, got {steps!r}")
     return opts
 
 

@@ -64,3 +64,13 @@ def test_init_ray_refuses_an_unreachable_address_without_waiting_on_ray():
     pytest.importorskip("ray")
     with pytest.raises(ConnectionError, match=r"cannot connect to the ray cluster at 127\.0\.0\.1:"):
         parallel.init_ray(parallel.Backend("ray", address=f"127.0.0.1:{_closed_port()}"))
+
+
+@pytest.mark.parametrize("steps", ["-1", "0", "2.5", "true"])
+def test_an_episode_limit_below_one_step_is_refused(steps):
+    kwargs = '{"max_episode_steps": ' + steps + "}"
+    r = _hlmdp(
+        "evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--env-kwargs", kwargs
+    )
+    assert r.returncode == 2, r.stderr
+    assert f"max_episode_steps must be an integer >= 1, got {steps.replace('true', 'True')}" in r.stderr
