@@ -235,6 +235,7 @@ def _signals() -> Iterator[None]:
         sys.unraisablehook = hook
         for s, handler in old.items():
             signal.signal(s, handler)
+        parallel.reset_stop()  # a stop of this command must not end the caller's later work
 
 
 def _unraisable(hook: Callable[[object], None], info: object) -> None:

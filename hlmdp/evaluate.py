@@ -36,7 +36,7 @@ from hlmdp.envs.cell_action_env import CellActionEnv
 from hlmdp.envs.descriptions import MuJoCoTask
 from hlmdp.envs.dm_control_env import DMControlEnv, DMEnvironment, dm_environment
 from hlmdp.envs.registry import DMC_ENV_IDS, MUJOCO_ENV_IDS
-from hlmdp.parallel import Backend, add_backend_arguments
+from hlmdp.parallel import Backend, add_backend_arguments, check_stop
 from hlmdp.policies import BatchPolicy, Policy, PolicyFactory, PredictModel, as_policy
 from hlmdp.policies.adapters import required_positional
 from hlmdp.utils import available_memory, output_file, progress, write_json
@@ -153,6 +153,7 @@ def evaluate(
             pol.reset(seed=seed)
             env.action_space.seed(seed)
             for e in range(episodes):
+                check_stop()  # a Ctrl-C whose exception a finaliser swallowed still ends the run
                 row = _episode(env, pol, seed * 100_003 + e, options, max_steps)
                 table["success"][i, e], table["return"][i, e], table["steps"][i, e] = row
                 bar.update(1)

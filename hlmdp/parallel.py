@@ -48,6 +48,7 @@ __all__ = [
     "CellWarning",
     "Terminated",
     "add_backend_arguments",
+    "check_stop",
     "init_ray",
     "map",
     "request_stop",
@@ -84,9 +85,11 @@ def stop_requested() -> int | None:
     return _STOPS[-1] if _STOPS else None
 
 
-def _check_stop() -> None:
+def check_stop() -> None:
     """Raise again a stop whose exception was lost: a signal handler that raises while a ``__del__`` or a
-    weakref callback runs has its exception printed and dropped, and the work would go on."""
+    weakref callback runs has its exception printed and dropped, and the work would go on. Long loops call
+    it once per unit of work (a result here, an episode in :func:`hlmdp.evaluate.evaluate`); it costs a list
+    lookup."""
     if _STOPS:
         raise Terminated if _STOPS[-1] == signal.SIGTERM else KeyboardInterrupt
 
@@ -223,7 +226,7 @@ def map(
     bar = progress(total=len(items), desc=desc or getattr(fn, "__name__", "map"))
 
     def done(i: int, r: R) -> None:
-        _check_stop()
+        check_stop()
         out[i] = r
         if on_result is not None:
             on_result(i, r)

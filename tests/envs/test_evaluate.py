@@ -152,3 +152,57 @@ def test_act_batch_agrees_with_act():
         assert set(batch[s].tolist()) == greedy[int(s)]
     with pytest.raises(ValueError, match="observation 99 is not a state"):
         q.act_batch([0, 99])
+
+
+def test_a_stop_whose_exception_was_lost_ends_evaluate_at_the_next_episode():
+    """A Ctrl-C handler that raises inside a finaliser has its KeyboardInterrupt dropped; the stop it noted
+    must still end the episode loop (before, 100000 episodes ran on and the CLI hung)."""
+    import signal
+
+    from hlmdp import parallel
+
+    env, calls = Line(), []
+
+    def act(obs):
+        if not calls:
+            parallel.request_stop(signal.SIGINT)  # what the CLI's handler notes before its exception is lost
+        calls.append(obs)
+        return 1
+
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            evaluate(env, act, episodes=100_000, seeds=1)
+    finally:
+        parallel.reset_stop()
+    assert 0 < len(calls) <= env.n  # the first episode finished, no second one started
+
+
+def test_a_finished_cli_command_leaves_no_stop_behind(tmp_path):
+    """A command's interrupt is forgotten when it ends, so in-process work after it is not stopped."""
+    import signal
+
+    from hlmdp import cli, parallel
+
+    def interrupted(args):
+        parallel.request_stop(signal.SIGINT)
+        return 0
+
+    parser = cli.build_parser
+    try:
+        cli.build_parser = lambda: _OneCommand(interrupted)
+        assert cli.main(["x"]) == 130
+    finally:
+        cli.build_parser = parser
+    assert parallel.stop_requested() is None
+    env = Line()
+    evaluate(env, lambda obs: 1, episodes=2, seeds=1)
+
+
+class _OneCommand:
+    def __init__(self, func):
+        self.func = func
+
+    def parse_args(self, argv):
+        import argparse
+
+        return argparse.Namespace(func=self.func, quiet=True)
