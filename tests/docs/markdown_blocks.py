@@ -14,11 +14,17 @@ before the fence (invisible when the page is rendered):
 * ``<!-- code-test: skip REASON -->``: not run (installation commands, the test suite itself). Keep these
   few: every other block is checked.
 
+A python block that imports an optional extra's module (:data:`EXTRA_MODULES`) at its top level is skipped
+where that extra is not installed, as the tests of the extras are (``make`` and CI install all but sb3, so
+the block runs there).
+
 Other languages (``text``, ``json``, MyST directives such as ``{literalinclude}``) are not code to run.
 """
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import re
 import shlex
 from dataclasses import dataclass
@@ -29,6 +35,14 @@ MARKER = re.compile(r"^<!--\s*code-test:\s*(quick|parse|skip)\b\s*(.*?)\s*-->\s*
 SHELL = {"", "sh", "bash", "shell", "console"}
 PYTHON = {"python", "py"}
 QUICK_COMMAND = re.compile(r"^\s*hlmdp\s+(experiment|demo)\b")
+# top-level module -> the pyproject extra that installs it
+EXTRA_MODULES = {
+    "shimmy": "shimmy",
+    "stable_baselines3": "sb3",
+    "ray": "ray",
+    "dask": "dask",
+    "moviepy": "video",
+}
 
 
 @dataclass(frozen=True)
@@ -110,3 +124,20 @@ def hlmdp_commands(text: str) -> list[list[str]]:
             raise ValueError(f"a 'parse' block holds hlmdp commands only, got {command!r}")
         argvs.append(argv[1:])
     return argvs
+
+
+def missing_extra(text: str) -> str:
+    """Why a python block cannot run here: ``"needs the X extra (M is not installed)"`` for the first
+    optional extra's module it imports at its top level that is not importable, else ``""``."""
+    for node in ast.parse(text).body:
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        else:
+            continue
+        for name in names:
+            top = name.split(".")[0]
+            if top in EXTRA_MODULES and importlib.util.find_spec(top) is None:
+                return f"needs the {EXTRA_MODULES[top]} extra ({top} is not installed)"
+    return ""

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from markdown_blocks import hlmdp_commands, quick_script, read_blocks, split_comment
+from markdown_blocks import hlmdp_commands, missing_extra, quick_script, read_blocks, split_comment
 
 from hlmdp.cli import build_parser
 
@@ -54,6 +54,8 @@ def test_block(block, workspace):
                 pytest.fail(f"{block.id}: `hlmdp {' '.join(argv)}` does not parse (exit {exit_.code})")
         return
     if block.kind == "python":
+        if why := missing_extra(block.text):
+            pytest.skip(why)
         argv = [sys.executable, "-c", block.text]
     else:
         script = quick_script(block.text) if block.mode == "quick" else block.text
@@ -67,6 +69,19 @@ def test_block(block, workspace):
 
 
 # ----------------------------------------------------------------------------- the runner's own rules
+def test_a_block_importing_a_missing_extra_is_skipped(monkeypatch):
+    import markdown_blocks
+
+    monkeypatch.setitem(markdown_blocks.EXTRA_MODULES, "no_such_extra_module", "nosuch")
+    assert missing_extra("import no_such_extra_module\n") == (
+        "needs the nosuch extra (no_such_extra_module is not installed)"
+    )
+    assert missing_extra("from no_such_extra_module.sub import x\n").startswith("needs the nosuch extra")
+    assert missing_extra("import numpy\nfrom hlmdp import parallel\n") == ""
+    assert missing_extra("def f():\n    import no_such_extra_module\n") == ""  # top level only
+    assert missing_extra("import no_such_module_of_no_extra\n") == ""  # not an extra: the block fails
+
+
 def test_split_comment_and_quick():
     assert split_comment("hlmdp demo x --out d   # a comment") == ("hlmdp demo x --out d", "# a comment")
     assert split_comment('hlmdp evaluate id --options \'{"a": "#b"}\'')[1] == ""
