@@ -21,7 +21,7 @@ import shutil
 import signal
 import sys
 import textwrap
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from types import FrameType
 from typing import NoReturn
 
@@ -167,7 +167,11 @@ def _status(err: KeyboardInterrupt | None = None) -> int:
     return 128 + (signal.SIGTERM if term else signal.SIGINT)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(plugins: Collection[str] | None = None) -> argparse.ArgumentParser:
+    """The ``hlmdp`` parser. ``plugins``: the subcommands of :data:`_PLUGINS` whose modules are imported
+    for their arguments (default all); the others are listed with their help but take no arguments here.
+    :func:`main` imports only the one it runs (the demo's module alone pulls in scikit-learn and SciPy's
+    statistics, seconds of start-up that ``hlmdp evaluate`` and ``hlmdp experiment`` never use)."""
     p = _Parser(
         prog="hlmdp",
         description="Hierarchical multitask LMDPs: experiments, MuJoCo demos, evaluation.",
@@ -192,6 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=_experiment)
     for name, (modname, help_) in _PLUGINS.items():
         sp = sub.add_parser(name, help=help_, formatter_class=_Formatter)
+        if plugins is not None and name not in plugins:
+            sp.add_argument("rest", nargs=argparse.REMAINDER)  # not this command: never parsed
+            continue
         try:
             mod = importlib.import_module(modname)
         except ImportError as err:
@@ -254,10 +261,11 @@ def main(argv: list[str] | None = None) -> int:
     for name in unknown:
         print(f"hlmdp: note: ignoring unknown environment variable {name}", file=sys.stderr)
     words = sys.argv[1:] if argv is None else argv
-    prog = " ".join(["hlmdp", *words[:1]]) if words[:1] and not words[0].startswith("-") else "hlmdp"
+    command = words[:1] if words[:1] and not words[0].startswith("-") else []
+    prog = " ".join(["hlmdp", *command])
     with _signals():
         try:
-            args = build_parser().parse_args(argv)
+            args = build_parser(plugins=command or None).parse_args(argv)
             with quiet_progress(getattr(args, "quiet", None)):  # --quiet silences every progress bar
                 status = int(args.func(args) or 0)
             if parallel.stop_requested() is not None and status not in (130, 143):  # its exception was lost

@@ -45,3 +45,27 @@ def test_experiment_list_fits_the_terminal(capsys, monkeypatch):
     lines = capsys.readouterr().out.splitlines()
     assert lines and max(len(line) for line in lines) <= 80
     assert any(line.startswith("fig3_5 ") for line in lines) and any("thesis: Fig 3.5" in x for x in lines)
+
+
+def test_a_command_imports_only_its_own_subcommand_module(tmp_path):
+    """`hlmdp evaluate` and `hlmdp experiment --dir D` do not import the demo's module (which pulls in
+    scikit-learn: seconds of start-up per command), and `hlmdp demo` not evaluate's; every command still
+    parses as with the full parser."""
+    import subprocess
+    import sys
+
+    (tmp_path / "exps").mkdir()
+    probe = (
+        "import sys\nfrom hlmdp.cli import main\n"
+        "try:\n    rc = main(sys.argv[1:])\nexcept SystemExit as exit_:  # --help\n    rc = exit_.code\n"
+        "print(rc, 'hlmdp.experiments.mujoco_demo' in sys.modules, 'hlmdp.evaluate' in sys.modules)\n"
+    )
+    cases = {
+        ("evaluate", "--help"): "0 False True",
+        ("experiment", "--dir", str(tmp_path / "exps")): "0 False False",
+        ("demo", "--help"): "0 True False",
+    }
+    for argv, want in cases.items():
+        r = subprocess.run([sys.executable, "-c", probe, *argv], capture_output=True, text=True, timeout=120)
+        assert r.stdout.strip().splitlines()[-1] == want, (argv, r.stdout[-500:], r.stderr[-500:])
+    assert build_parser().parse_args(["demo", "reacher2", "--quick"]).quick  # the full parser: every plugin
