@@ -33,7 +33,7 @@ osmesa:
 demo: $(STAMP) osmesa
 	$(PY) -m hlmdp demo point_mass_four_rooms --out $(OUT)
 
-# The Ray and Dask tests share one local 2-CPU cluster per test session (tests/parallel/conftest.py).
+# The Ray and Dask tests share one local 2-CPU cluster per test session (tests/conftest.py; the cluster tests run first, in one pytest-xdist worker).
 test: $(STAMP) osmesa
 	$(PY) -m pytest -q -n 2 --dist worksteal
 

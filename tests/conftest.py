@@ -2,6 +2,8 @@ import os
 
 import pytest
 
+from hlmdp import parallel
+
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("HLMDP_QUIET", "1")
 
@@ -33,14 +35,58 @@ SLOW = (
 )
 
 
+CLUSTERS = ("ray", "dask")
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: a long end-to-end run (kept in make test; started first)")
+
+
+def _cluster_of(item) -> int:
+    """0 for a test on the session's Ray cluster, 1 on its Dask cluster, 2 for any other test."""
+    names = set(getattr(item, "fixturenames", ()))
+    params = item.callspec.params if hasattr(item, "callspec") else {}
+    for k, kind in enumerate(CLUSTERS):
+        if f"{kind}_cluster" in names or kind in (params.get("cluster"), params.get("backend")):
+            return k
+    return len(CLUSTERS)
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.nodeid.startswith(SLOW):
             item.add_marker(pytest.mark.slow)
-    items.sort(
-        key=lambda item: item.get_closest_marker("slow") is None
-    )  # stable: slow first, else as collected
+    # stable: the cluster tests first (Ray, then Dask), then the slow ones, else as collected. With
+    # `-n 2 --dist worksteal` the first worker is handed the front of this list and work is only stolen
+    # from the back of a queue, so every cluster test runs in one worker, on one cluster of each kind,
+    # started once (a local Ray cluster takes 10-15 s to start and its workers seconds to import hlmdp).
+    items.sort(key=lambda item: (_cluster_of(item), item.get_closest_marker("slow") is None))
+
+
+# One local Ray cluster and one local Dask cluster per test session (2 CPUs each), started on first use;
+# the tests of the optional backends share them instead of starting their own per map.
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """``Backend("ray")`` on a running local 2-CPU Ray cluster (maps reuse it and leave it running)."""
+    ray = pytest.importorskip("ray", reason="ray extra not installed")
+    started = parallel.init_ray(parallel.Backend("ray", workers=2))
+    yield parallel.Backend("ray")
+    if started:
+        ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def dask_cluster():
+    """``Backend("dask", address=...)`` of a running local Dask cluster of 2 single-thread processes."""
+    distributed = pytest.importorskip("dask.distributed", reason="dask extra not installed")
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    yield parallel.Backend("dask", address=cluster.scheduler_address)
+    cluster.close()
+
+
+@pytest.fixture
+def cluster(request):
+    """The session cluster of the backend named by the test's ``cluster`` parameter (``indirect=True``)."""
+    return request.getfixturevalue(f"{request.param}_cluster")

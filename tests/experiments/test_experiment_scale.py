@@ -91,14 +91,20 @@ def test_fig3_3_pooled_statistics_equal_those_of_all_runs(experiments):
     assert np.array_equal(one[0], seeds[0].mean(0)) and np.array_equal(one[1], seeds[0].std(0))
 
 
-@pytest.mark.parametrize("backend", ["ray", "dask"])
-def test_per_seed_experiment_on_a_local_cluster_equals_serial(experiments, tmp_path, backend):
-    pytest.importorskip(
-        "ray" if backend == "ray" else "dask.distributed", reason=f"{backend} extra not installed"
-    )
-    e = experiments["fig3_4"]
-    run_experiment(e, tmp_path / "a", quick=True, seeds=2)
-    run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=Backend(backend, workers=2))
-    ja = json.loads((tmp_path / "a" / "fig3_4.json").read_text())
+@pytest.fixture(scope="module")
+def fig3_4_serial(experiments, tmp_path_factory):
+    """fig3_4 --quick at 2 seeds, serially: the reference of both cluster runs (one run, not one each)."""
+    out = tmp_path_factory.mktemp("fig3_4_serial")
+    run_experiment(experiments["fig3_4"], out, quick=True, seeds=2)
+    return json.loads((out / "fig3_4.json").read_text())
+
+
+@pytest.mark.parametrize("cluster", ["ray", "dask"], indirect=True)
+def test_per_seed_experiment_on_a_local_cluster_equals_serial(experiments, fig3_4_serial, tmp_path, cluster):
+    # on the session's local cluster (tests/conftest.py), as `--backend ray|dask --address ...` runs it; a
+    # map that starts its own cluster: tests/parallel (test_a_ray_map_shuts_down_only_a_cluster_it_started,
+    # test_a_dask_map_without_an_address_runs_on_a_cluster_of_its_own)
+    run_experiment(experiments["fig3_4"], tmp_path / "b", quick=True, seeds=2, backend=cluster)
     jb = json.loads((tmp_path / "b" / "fig3_4.json").read_text())
-    assert ja["results"] == jb["results"]
+    assert fig3_4_serial["results"] == jb["results"]
+    assert jb["seeds"] == fig3_4_serial["seeds"] == [0, 1]

@@ -35,9 +35,25 @@ def test_serial_and_process_identical():
 
 @pytest.mark.parametrize("cluster", ["ray", "dask"], indirect=True)
 def test_optional_backends_identical(cluster):
-    # on the session's local cluster (tests/parallel/conftest.py): 2 CPUs, started once
+    # on the session's local cluster (tests/conftest.py): 2 CPUs, started once
     cells = [{"seed": s} for s in range(4)]
     assert parallel.map(work, cells, backend=cluster) == parallel.map(work, cells)
+
+
+def test_a_dask_map_without_an_address_runs_on_a_cluster_of_its_own(monkeypatch):
+    # `--backend dask` without --address: the map starts a LocalCluster of `workers` processes and closes it
+    distributed = pytest.importorskip("dask.distributed", reason="dask extra not installed")
+    made = []
+
+    class Recorded(distributed.LocalCluster):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(distributed, "LocalCluster", Recorded)
+    cells = [{"seed": s} for s in range(2)]
+    assert parallel.map(work, cells, backend=Backend("dask", workers=1)) == parallel.map(work, cells)
+    assert len(made) == 1 and len(made[0].workers) == 0 and made[0].status.name == "closed"
 
 
 def _worker_quiet(_: int) -> bool:

@@ -70,6 +70,20 @@ def test_a_started_ray_cluster_is_reused(ray_cluster):
     assert ray.is_initialized()  # a map on a running cluster leaves it running
 
 
+def test_a_ray_map_shuts_down_only_a_cluster_it_started(ray_cluster, monkeypatch):
+    # `--backend ray` without an address starts a local cluster for the run and must not leave it running;
+    # a map on a running cluster (init_ray returns False, above) must leave it. Shown on the session's
+    # cluster with init_ray's answer and ray.shutdown stood in for (a real second start costs 10-15 s).
+    import ray  # optional extra (the fixture skips without it)
+
+    shutdowns = []
+    monkeypatch.setattr(ray, "shutdown", lambda: shutdowns.append(1))
+    for started in (True, False):
+        monkeypatch.setattr(parallel, "init_ray", lambda backend, started=started: started)
+        assert parallel.map(negate, [3], backend=ray_cluster) == [-3]
+        assert shutdowns == [1], started  # shut down after the map that started it, only then
+
+
 def test_chunks_are_seeded_by_index_not_by_position(serial):
     # chunk k draws from SeedSequence(seed).spawn(k + 1)[k]; chunk 1 samples cells 4..7
     s = tiny_settings(samples=8, chunk=4)
