@@ -12,7 +12,9 @@ import pytest
 from hlmdp.experiment import find_experiments, run_experiment
 from hlmdp.parallel import Backend
 
-SET = {"runs": 2000, "epochs": 20}  # fig3_4 --quick with ~1 s per seed, so a kill lands half-way
+# fig3_4 --quick with ~0.3 s per seed on an idle core: a kill after the first 2 seed files lands with 4 seeds to
+# go, and even a poller stalled for several seeds' time under load kills before the 6th
+SET = {"runs": 500, "epochs": 20}
 SEEDS = 6
 
 
@@ -60,8 +62,11 @@ def test_killed_process_run_resumes_and_matches_a_serial_run(experiments, tmp_pa
 
 def test_fig3_3_process_pool_equals_serial(experiments, tmp_path):
     e = experiments["fig3_3"]
-    a = run_experiment(e, tmp_path / "a", quick=True, seeds=2)
-    b = run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=Backend("process", workers=2))
+    short = {"epochs": 10}  # the wiring only: every task of the sequence, a quarter of the quick episodes
+    a = run_experiment(e, tmp_path / "a", quick=True, seeds=2, overrides=short)
+    b = run_experiment(
+        e, tmp_path / "b", quick=True, seeds=2, overrides=short, backend=Backend("process", workers=2)
+    )
     ja = json.loads((tmp_path / "a" / "fig3_3.json").read_text())
     jb = json.loads((tmp_path / "b" / "fig3_3.json").read_text())
     assert ja["results"] == jb["results"]
