@@ -49,3 +49,11 @@ def test_shimmy_extra_wraps_dm_control():
     assert any(req.startswith("stable-baselines3") for req in EXTRAS["sb3"])
     shimmy = pytest.importorskip("shimmy", reason="the shimmy extra is not installed here")
     assert hasattr(shimmy, "DmControlCompatibilityV0")
+
+
+def test_project_urls_are_absolute_https():
+    """PyPI shows ``[project.urls]`` as links: each must be an absolute https URL with a label."""
+    urls = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["urls"]
+    assert urls
+    for label, url in urls.items():
+        assert label.strip() and url.startswith("https://") and " " not in url, (label, url)
