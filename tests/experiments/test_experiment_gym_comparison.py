@@ -18,14 +18,17 @@ def test_graph_distance_follows_the_edges_towards_the_goal():
 
 
 def test_gym_comparison_quick(tmp_path):
-    rec = run_experiment(find_experiments()["gym_comparison"], tmp_path, quick=True)
+    # Q-learning's training budgets are wiring only here (no assertion reads its numbers): 1 and 10 episodes
+    # instead of the quick 10 and 100, which were half of the run (MuJoCo steps of the cell-action env)
+    budgets = {"budgets": [0, 1, 10]}
+    rec = run_experiment(find_experiments()["gym_comparison"], tmp_path, quick=True, overrides=budgets)
     res = rec["results"]
     assert (tmp_path / "gym_comparison.json").exists() and (tmp_path / "gym_comparison.png").exists()
     for label, env in res["envs"].items():
         assert env["composition_error"] < 1e-9, label  # z of the OR = sum of the parts' z
         for task in ("base", "composed"):
             r = env[task]
-            assert set(r["qlearning"]) == {"0", "10", "100"}
+            assert set(r["qlearning"]) == {"0", "1", "10"}
             # the LMDP needs no training episodes; measured 1.0 on every quick cell
             assert r["lmdp"]["success"] >= 0.9, (label, task)
             assert r["lmdp"]["success"] > r["random"]["success"], (label, task)
