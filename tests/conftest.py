@@ -90,3 +90,16 @@ def dask_cluster():
 def cluster(request):
     """The session cluster of the backend named by the test's ``cluster`` parameter (``indirect=True``)."""
     return request.getfixturevalue(f"{request.param}_cluster")
+
+
+@pytest.fixture(scope="session")
+def quick_graph_cache(tmp_path_factory):
+    """A graph cache folder shared by this session's tests (and its pytest-xdist workers) that build the
+    same quick MuJoCo graphs: the first test to ask builds a graph cold, the others load it (concurrent
+    builds of one graph sample it once). Removed with pytest's old temporary folders."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the session's folder, above each worker's own
+    path = root / "quick-graph-cache"
+    path.mkdir(exist_ok=True)
+    return path

@@ -11,11 +11,13 @@ pytest.importorskip("mujoco")
 
 
 @pytest.fixture(scope="module")
-def record(tmp_path_factory, monkeypatch_module):
+def record(tmp_path_factory, monkeypatch_module, quick_graph_cache):
     from hlmdp.experiment import find_experiments, run_experiment
 
     out = tmp_path_factory.mktemp("mujoco_hierarchy")
-    monkeypatch_module.setenv("HLMDP_CACHE", str(out / "cache"))  # cold cache: builds count in the budget
+    # the session's cache of the quick graphs (shared with the long variant and mujoco_hierarchy_continue):
+    # whichever of them runs first builds the graphs inside the experiment, the others load them
+    monkeypatch_module.setenv("HLMDP_CACHE", str(quick_graph_cache))
     rec = run_experiment(find_experiments()["mujoco_hierarchy"], out, quick=True)
     return rec, out
 
@@ -90,11 +92,14 @@ def test_subtasks_and_execution(record):
     # (its wall time is a benchmark matter, not a test: under a shared machine's load it is no property)
 
 
-def test_long_variant_quick(tmp_path, monkeypatch):
+def test_long_variant_quick(tmp_path, monkeypatch, quick_graph_cache):
     from hlmdp.experiment import find_experiments, run_experiment
 
-    monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
-    rec = run_experiment(find_experiments()["mujoco_hierarchy_long"], tmp_path, quick=True)
+    monkeypatch.setenv("HLMDP_CACHE", str(quick_graph_cache))
+    short = {
+        "epochs": 6
+    }  # the variant's wiring (its ks, one graph, its plot); its quick 30 epochs ran 4x longer
+    rec = run_experiment(find_experiments()["mujoco_hierarchy_long"], tmp_path, quick=True, overrides=short)
     g = rec["results"]["graphs"]
     assert list(g) == ["reacher2"]
     E = rec["config"]["epochs"]

@@ -52,7 +52,8 @@ def test_city_hierarchy_quick(experiments, tmp_path):
     assert (tmp_path / "city_hierarchy.png").stat().st_size > 0
 
 
-def test_mujoco_hierarchy_continue_quick(experiments, tmp_path):
+def test_mujoco_hierarchy_continue_quick(experiments, tmp_path, monkeypatch, quick_graph_cache):
+    monkeypatch.setenv("HLMDP_CACHE", str(quick_graph_cache))  # mujoco_hierarchy's quick graphs, built once
     rec = run_experiment(experiments["mujoco_hierarchy_continue"], tmp_path, quick=True)
     cfg, res = rec["config"], rec["results"]
     assert set(res["graphs"]) == {"reacher2", "reacher3"}
