@@ -11,7 +11,14 @@ KEYS = {"success", "steps", "seconds", "fidelity", "in_graph"}
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
+    """A cold graph cache of this test's own (for a test that checks a first build)."""
     monkeypatch.setenv("HLMDP_CACHE", str(tmp_path / "cache"))
+
+
+@pytest.fixture
+def shared_cache(monkeypatch, quick_graph_cache):
+    """The session's cache of quick graphs: the scenes' quick graphs are built once for the tests below."""
+    monkeypatch.setenv("HLMDP_CACHE", str(quick_graph_cache))
 
 
 def test_demo_cli_writes_the_summary(tmp_path, cache, capsys):
@@ -42,7 +49,7 @@ def test_demo_cli_writes_the_summary(tmp_path, cache, capsys):
     assert json.loads((out / "summary.json").read_text())["graph"]["from_cache"]
 
 
-def test_demo_writes_a_folder_per_scene_by_default(tmp_path, cache, monkeypatch, capsys):
+def test_demo_writes_a_folder_per_scene_by_default(tmp_path, shared_cache, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     argv = ["--quick", "--episodes", "2", "--max-steps", "5", "--no-video", "--quiet", "--subtasks", "0"]
     assert cli_main(["demo", "point_mass_open", *argv]) == 0
@@ -51,7 +58,7 @@ def test_demo_writes_a_folder_per_scene_by_default(tmp_path, cache, monkeypatch,
     assert "n_candidates must be an integer >= 1" in capsys.readouterr().err
 
 
-def test_demo_rejects_unknown_tasks(tmp_path, cache):
+def test_demo_rejects_unknown_tasks(tmp_path, shared_cache):
     from hlmdp.experiments.mujoco_demo import run_demo
 
     with pytest.raises(ValueError, match="has no task 'nope'"):
@@ -60,7 +67,7 @@ def test_demo_rejects_unknown_tasks(tmp_path, cache):
         run_demo("point_mass_open", tmp_path, quick=True, composed_executor="random", video=False)
 
 
-def test_demo_renders_videos_and_runs_a_reacher(tmp_path, cache):
+def test_demo_renders_videos_and_runs_a_reacher(tmp_path, shared_cache):
     from hlmdp.experiments.mujoco_demo import run_demo
     from hlmdp.mujoco.render import gl_available
 
@@ -98,7 +105,7 @@ def test_nmf_subtasks_find_the_two_halves_of_the_tiny_scene(tmp_path):
     assert (tmp_path / "subtasks.png").exists()
 
 
-def test_demo_config_from_flags_and_options(tmp_path, cache):
+def test_demo_config_from_flags_and_options(tmp_path, shared_cache):
     import argparse
 
     from hlmdp.experiment import SettingsError
@@ -140,7 +147,7 @@ def test_reacher_demo_reaches_and_holds(tmp_path):
     assert "receding" in s["executors"]
 
 
-def test_the_demo_is_an_experiment_of_the_runner(tmp_path, cache):
+def test_the_demo_is_an_experiment_of_the_runner(tmp_path, shared_cache):
     from hlmdp.experiment import find_experiments, run_experiment
 
     exp = find_experiments()["mujoco_demo"]
