@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+import re
 
 import gymnasium as gym
 import pytest
@@ -48,7 +50,7 @@ def test_experiment_list_fits_the_terminal(capsys, monkeypatch):
 
 
 def test_a_command_imports_only_its_own_subcommand_module(tmp_path):
-    """`hlmdp evaluate` and `hlmdp experiment --dir D` do not import the demo's module (which pulls in
+    """`hlmdp experiment --dir D` and `hlmdp evaluate` do not import the demo's module (which pulls in
     scikit-learn: seconds of start-up per command), and `hlmdp demo` not evaluate's; every command still
     parses as with the full parser."""
     import subprocess
@@ -56,16 +58,22 @@ def test_a_command_imports_only_its_own_subcommand_module(tmp_path):
 
     (tmp_path / "exps").mkdir()
     probe = (
-        "import sys\nfrom hlmdp.cli import main\n"
-        "try:\n    rc = main(sys.argv[1:])\nexcept SystemExit as exit_:  # --help\n    rc = exit_.code\n"
-        "print(rc, 'hlmdp.experiments.mujoco_demo' in sys.modules, 'hlmdp.evaluate' in sys.modules)\n"
+        "import json, sys\nfrom hlmdp.cli import main\n"
+        "for argv in json.loads(sys.argv[1]):\n"
+        "    try:\n        rc = main(argv)\n    except SystemExit as exit_:  # --help\n        rc = exit_.code\n"
+        "    print(rc, 'hlmdp.experiments.mujoco_demo' in sys.modules, 'hlmdp.evaluate' in sys.modules)\n"
     )
-    cases = {
-        ("evaluate", "--help"): "0 False True",
-        ("experiment", "--dir", str(tmp_path / "exps")): "0 False False",
-        ("demo", "--help"): "0 True False",
+    runs = {  # one process per run: the commands in order, what each has imported once it returns
+        (("experiment", "--dir", str(tmp_path / "exps")), ("evaluate", "--help")): [
+            "0 False False",
+            "0 False True",
+        ],
+        (("demo", "--help"),): ["0 True False"],
     }
-    for argv, want in cases.items():
-        r = subprocess.run([sys.executable, "-c", probe, *argv], capture_output=True, text=True, timeout=120)
-        assert r.stdout.strip().splitlines()[-1] == want, (argv, r.stdout[-500:], r.stderr[-500:])
+    for argvs, want in runs.items():
+        r = subprocess.run(
+            [sys.executable, "-c", probe, json.dumps(argvs)], capture_output=True, text=True, timeout=120
+        )
+        got = [line for line in r.stdout.splitlines() if re.fullmatch(r"\d+ (True|False) (True|False)", line)]
+        assert got == want, (argvs, r.stdout[-500:], r.stderr[-500:])
     assert build_parser().parse_args(["demo", "reacher2", "--quick"]).quick  # the full parser: every plugin
