@@ -67,10 +67,14 @@ def test_init_ray_refuses_an_unreachable_address_without_waiting_on_ray():
 
 
 @pytest.mark.parametrize("steps", ["-1", "0", "2.5", "true"])
-def test_an_episode_limit_below_one_step_is_refused(steps):
+def test_an_episode_limit_below_one_step_is_refused(steps, capsys):
+    from hlmdp.cli import main
+
+    # in this process (the command's main, as `hlmdp` runs it): a subprocess only added seconds of imports
     kwargs = '{"max_episode_steps": ' + steps + "}"
-    r = _hlmdp(
-        "evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--env-kwargs", kwargs
-    )
-    assert r.returncode == 2, r.stderr
-    assert f"max_episode_steps must be an integer >= 1, got {steps.replace('true', 'True')}" in r.stderr
+    argv = ["evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--env-kwargs", kwargs]
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert f"max_episode_steps must be an integer >= 1, got {steps.replace('true', 'True')}" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err  # one line, as from the shell
