@@ -32,9 +32,13 @@ def test_a_mujoco_gl_mujoco_refuses_is_one_line_for_every_command(argv):
     ]
 
 
-def test_an_empty_json_path_is_refused_before_the_run(tmp_path):
-    r = _hlmdp("evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--json", "")
-    assert r.returncode == 2 and "--json file is empty" in r.stderr and "Traceback" not in r.stderr
+def test_an_empty_json_path_is_refused_before_the_run(tmp_path, capsys):
+    from hlmdp.cli import main  # in this process, as `hlmdp` runs it (a subprocess only added imports)
+
+    rc = main(["evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--json", ""])
+    out, err = capsys.readouterr()
+    assert rc == 2 and "--json file is empty" in err and "Traceback" not in err
+    assert out == ""  # refused before the run: no episode, no table
 
 
 def _closed_port() -> int:
