@@ -32,9 +32,13 @@ def test_a_mujoco_gl_mujoco_refuses_is_one_line_for_every_command(argv):
     ]
 
 
-def test_an_empty_json_path_is_refused_before_the_run(tmp_path):
-    r = _hlmdp("evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--json", "")
-    assert r.returncode == 2 and "--json file is empty" in r.stderr and "Traceback" not in r.stderr
+def test_an_empty_json_path_is_refused_before_the_run(tmp_path, capsys):
+    from hlmdp.cli import main  # in this process, as `hlmdp` runs it (a subprocess only added imports)
+
+    rc = main(["evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--json", ""])
+    out, err = capsys.readouterr()
+    assert rc == 2 and "--json file is empty" in err and "Traceback" not in err
+    assert out == ""  # refused before the run: no episode, no table
 
 
 def _closed_port() -> int:
@@ -67,10 +71,14 @@ def test_init_ray_refuses_an_unreachable_address_without_waiting_on_ray():
 
 
 @pytest.mark.parametrize("steps", ["-1", "0", "2.5", "true"])
-def test_an_episode_limit_below_one_step_is_refused(steps):
+def test_an_episode_limit_below_one_step_is_refused(steps, capsys):
+    from hlmdp.cli import main
+
+    # in this process (the command's main, as `hlmdp` runs it): a subprocess only added seconds of imports
     kwargs = '{"max_episode_steps": ' + steps + "}"
-    r = _hlmdp(
-        "evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--env-kwargs", kwargs
-    )
-    assert r.returncode == 2, r.stderr
-    assert f"max_episode_steps must be an integer >= 1, got {steps.replace('true', 'True')}" in r.stderr
+    argv = ["evaluate", "hlmdp/FourRooms-v0", "--policy", "random", "--episodes", "1", "--env-kwargs", kwargs]
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert f"max_episode_steps must be an integer >= 1, got {steps.replace('true', 'True')}" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err  # one line, as from the shell
