@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike
 from hlmdp.lmdp import LMDP
 from hlmdp.solvers import ConvergenceWarning, UnderflowWarning
 from hlmdp.subtasks import SubtaskNMF, gavish_donoho_rank
-from hlmdp.tasks import implied_boundary_reward, region_partition, task_basis
+from hlmdp.tasks import implied_boundary_reward, log_columns, region_partition, signed_log_compose, task_basis
 
 __all__ = [
     "Hierarchy",
@@ -301,6 +301,8 @@ class Library:
         Z: ``(n_interior, k)`` exact desirabilities of the tasks ``Q`` (so ``Z w`` is the exact
             desirability of the task ``Q w``: compositionality, Eqn 3.2).
         P_IT: ``(n_interior, k)`` ``alpha * D``, the subtask transitions of :func:`augment`.
+        log_Z: ``(n_interior, k)`` ``log Z`` from the log-space solve where ``Z`` underflows to 0 at a state
+            that reaches the task's goal (``-inf`` only where none is reachable), else None (:meth:`log_compose`).
     """
 
     D: np.ndarray
@@ -308,10 +310,17 @@ class Library:
     Q: np.ndarray
     Z: np.ndarray
     P_IT: np.ndarray
+    log_Z: np.ndarray | None = None
 
     @property
     def k(self) -> int:
         return self.D.shape[1]
+
+    def log_compose(self, w: ArrayLike) -> np.ndarray:
+        """``log max(Z w, 0)`` ``(m, n_interior)`` for weights ``w`` ``(m, k)`` of any sign, from :attr:`log_Z`
+        when set (else ``log Z``), without underflow (:func:`hlmdp.tasks.signed_log_compose`)."""
+        with np.errstate(divide="ignore"):
+            return signed_log_compose(np.log(self.Z) if self.log_Z is None else self.log_Z, w)
 
     @classmethod
     def from_factor(
@@ -369,14 +378,15 @@ class Library:
         scale = Z.max(axis=0)
         if np.any(scale <= 0):
             raise ValueError(f"region task {int(np.argmin(scale))} has no reachable goal in {lm.name}")
+        log_Z = log_columns(lm, np.minimum(Q, 1.0), Z) - np.log(scale) if np.any(Z == 0) else None
         D = Z / scale
         Q = np.minimum(Q, 1.0) / scale
         W = np.zeros((D.shape[1], lm.n_boundary))
-        for a in (D, W, Q):
+        for a in (D, W, Q) if log_Z is None else (D, W, Q, log_Z):
             a.setflags(write=False)
         P_IT = alpha * D
         P_IT.setflags(write=False)
-        return cls(D=D, W=W, Q=Q, Z=D, P_IT=P_IT)
+        return cls(D=D, W=W, Q=Q, Z=D, P_IT=P_IT, log_Z=log_Z)
 
     @classmethod
     def from_task_basis(cls, lm: LMDP, *, alpha: float = 1.0) -> Library:

@@ -68,6 +68,13 @@ of every normaliser and fit) is cached per run and updated when a boundary state
 (:mod:`hlmdp.agents._stack`); ``z_eff`` is formed only at the successors the agent draws from, and
 ``z_hl``, a function of ``w`` and ``q̂_B``, is materialised when the attribute is read.
 
+**Underflow.** A library whose ``Z`` underflows to 0 (a long ring at the thesis' cost: ``Z`` decays by a
+constant factor per step) carries ``log Z`` (:attr:`hlmdp.hierarchy.Library.log_Z`); under ``"evidence"``
+training then scores the successors in log space, each state's scores divided by their largest
+(:meth:`OnlineMLMDP._log_scores`): the mixed policies are normalised per state, so that scale changes
+nothing where ``Z`` is representable and keeps a preference where ``Z w`` would be 0 at every successor.
+The other weightings blend magnitudes and read the plain ``Z``; so do ``z_hl`` and :meth:`sampling_z`.
+
 Randomness: the flat learner's stream is the one of :class:`ZLearning` for the same ``seed``; the subtask
 decisions draw from a separate child stream, so with ``library_weight=0`` the base agent's trajectory (and
 curve) is exactly the flat agent's.
@@ -206,6 +213,12 @@ class OnlineMLMDP(Consultation, ZLearning):
             [self._libs[0].Z, np.zeros((self.lm.n_boundary, self._libs[0].lib.k))]
         )
         self._tables = opt.higher == "exact" and opt.fit != "nnls" and opt.read != "soft"
+        log_Z = self._libs[0].lib.log_Z  # a library whose Z underflows: "evidence" scores in log space
+        self._logZext = (
+            np.vstack([log_Z, np.full((self.lm.n_boundary, log_Z.shape[1]), -np.inf)])
+            if log_Z is not None and opt.weighting == "evidence"
+            else None
+        )
 
     def _allocate(self) -> None:
         """Per-run state at task start (no task yet): ``q̂_B`` at the prior, ``q_T = w = 0``, the caches."""
@@ -393,12 +406,31 @@ class OnlineMLMDP(Consultation, ZLearning):
     def _score_evidence(self, s: np.ndarray, idx: np.ndarray, nb: np.ndarray, row: np.ndarray) -> np.ndarray:
         """:meth:`_score` under ``"evidence"``: the policy mixture at the successors ``nb`` of states ``s``."""
         at = row + nb
-        z_lib = np.maximum(np.einsum("kmj,mj->km", self._Zext[nb], self.w[idx]), 0.0)
-        z_lib += self._q_ext.reshape(-1)[at]
+        if self._logZext is None:
+            z_lib = np.maximum(np.einsum("kmj,mj->km", self._Zext[nb], self.w[idx]), 0.0)
+            z_lib += self._q_ext.reshape(-1)[at]
+        else:
+            z_lib = self._log_scores(idx, nb, at)
         z = self.z.reshape(-1)[at]
         pr = np.take(self._tables_T[1], s, axis=1)  # (K, m) passive probabilities of the successors
         Nb, Nl = np.einsum("km,km->m", pr, z), np.einsum("km,km->m", pr, z_lib)
         return self._mixture(z, z_lib, Nb, Nl, self._evidence_weight(s, idx))
+
+    def _log_scores(self, idx: np.ndarray, nb: np.ndarray, at: np.ndarray) -> np.ndarray:
+        """``z_lib`` at the successors ``nb`` ``(K, m)`` from the library's ``log Z`` (Eqn 3.2 in log space,
+        :func:`hlmdp.tasks.signed_log_compose`), each column divided by its largest entry: the normalised
+        policy ``u_hl`` of :meth:`_mixture` is unchanged by that per-state scale, and a library whose ``Z``
+        underflows still tells the successors apart. Boundary successors: ``log q̂_B``."""
+        w = self.w[idx]
+        with np.errstate(divide="ignore"):
+            e = self._logZext[nb] + np.log(np.abs(w))[None]  # (K, m, k)
+            c = e.max(axis=2, keepdims=True)
+            c = np.where(np.isfinite(c), c, 0.0)
+            y = np.einsum("kmj,mj->km", np.exp(e - c), np.sign(w))
+            lz = np.where(y > 0, np.log(np.where(y > 0, y, 1.0)) + c[..., 0], -np.inf)
+            lz = np.where(nb >= self.lm.n_interior, np.log(self._q_ext.reshape(-1)[at]), lz)
+        top = lz.max(axis=0)
+        return np.exp(lz - np.where(np.isfinite(top), top, 0.0))
 
     def _evidence_weight(self, s: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """``a_s = 1 / (1 + c n_s)`` per run (``library_weight`` when set), module docstring."""

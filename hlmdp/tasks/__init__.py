@@ -11,7 +11,8 @@ Contents (modules :mod:`~hlmdp.tasks.basis`, :mod:`~hlmdp.tasks.compose`, :mod:`
 
 * :class:`TaskBasis` -- the library (full singleton-goal basis, any subset of it, or distilled tasks) and
   :meth:`TaskBasis.compose`, returning a :class:`Composition` (``z`` over all states, ``w``, ``error``);
-  :func:`log_compose` composes in log space.
+  :func:`log_compose` composes in log space (:func:`signed_log_compose` for weights of any sign, batched;
+  :func:`log_columns` the log desirabilities of tasks whose linear solve underflowed).
 * :func:`implied_boundary_reward` -- ``z_B = N^{-1} (I - M) z_I`` for any interior desirability.
 * :func:`task_basis` -- ``Z = (I - M)^{-1} N``, the desirabilities of every singleton-goal task at once.
 * :func:`region_partition` -- connected regions of the interior (graph-Voronoi cells around farthest-point
@@ -28,7 +29,7 @@ Conventions (Eqn 3.4-3.5): ``S = [I | B]``, ``P`` row-stochastic, ``M = diag(q_I
 from hlmdp.tasks.basis import TaskBasis, task_basis
 from hlmdp.tasks.boundary import implied_boundary_reward
 from hlmdp.tasks.chaining import ChainResult, and_chain
-from hlmdp.tasks.compose import Composition, log_compose
+from hlmdp.tasks.compose import Composition, log_columns, log_compose, signed_log_compose
 from hlmdp.tasks.regions import Regions, region_partition
 
 __all__ = [
@@ -38,7 +39,9 @@ __all__ = [
     "TaskBasis",
     "and_chain",
     "implied_boundary_reward",
+    "log_columns",
     "log_compose",
     "region_partition",
+    "signed_log_compose",
     "task_basis",
 ]

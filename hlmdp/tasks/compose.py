@@ -40,6 +40,37 @@ def log_compose(log_Z: ArrayLike, w: ArrayLike) -> np.ndarray:
         return safe + np.log(np.sum(np.exp(terms - safe[:, None]), axis=1))
 
 
+def signed_log_compose(log_Z: ArrayLike, w: ArrayLike) -> np.ndarray:
+    """``log max(Z w, 0)`` from ``log Z`` for weights of any sign, one row per row of ``w`` (Eqn 3.2).
+
+    ``sum_j w_j Z_j = e^c sum_j sign(w_j) e^{log Z_j + log|w_j| - c}``, ``c`` the largest exponent at each
+    state, so the dominant term is ``±1`` and nothing underflows that a float can tell from 0 against it.
+    Args: ``log_Z`` ``(n_interior, k)`` (``-inf`` allowed), ``w`` ``(m, k)`` or ``(k,)``. Returns ``(m,
+    n_interior)`` (``-inf`` where the composition is ``<= 0``)."""
+    log_Z = np.asarray(log_Z, dtype=np.float64)
+    w = np.atleast_2d(np.asarray(w, dtype=np.float64))
+    if log_Z.ndim != 2 or w.ndim != 2 or w.shape[1] != log_Z.shape[1]:
+        raise ValueError(f"log_Z must be (n_interior, k) and w (m, k), got {log_Z.shape} and {w.shape}")
+    with np.errstate(divide="ignore"):
+        e = log_Z[None, :, :] + np.log(np.abs(w))[:, None, :]  # (m, n, k)
+    c = e.max(axis=2, keepdims=True)
+    c = np.where(np.isfinite(c), c, 0.0)
+    y = np.einsum("mnk,mk->mn", np.exp(e - c), np.sign(w))
+    with np.errstate(divide="ignore"):
+        return np.where(y > 0, np.log(np.where(y > 0, y, 1.0)) + c[..., 0], -np.inf)
+
+
+def log_columns(lm: LMDP, Q: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """``log Z`` of the tasks ``Q`` (columns; ``Z`` their interior desirabilities from the linear solve): the
+    log-space solve (:meth:`~hlmdp.lmdp.LMDP.log_solve`) for each column where ``Z`` underflowed to 0,
+    ``log Z`` elsewhere; ``-inf`` only where no goal is reachable."""
+    with np.errstate(divide="ignore"):
+        out = np.log(Z)
+    for j in np.flatnonzero((Z == 0).any(axis=0)):
+        out[:, j] = lm.log_solve(Q[:, j])[: lm.n_interior]
+    return out
+
+
 @dataclass(frozen=True)
 class Composition:
     """Result of :meth:`~hlmdp.tasks.TaskBasis.compose`.
