@@ -13,7 +13,8 @@ Rows (``python -m benchmarks --only hierarchy``):
   batched, against flat z-learning on the same runs and seed (ratio = flat / agent: at least 0.5 means at
   most 2x flat's cost per step) and against today's agent, the frozen copy of the first release's
   :mod:`benchmarks.frozen_online` (ratio = today / new: the speed-up). Each agent is timed ``repeats``
-  times in turn with the others (median), so load drifts affect them alike.
+  times in turn with the others (median), so load drifts affect them alike. The note gives the same ratio
+  per tick (one batched step of the active runs): the hierarchies finish sooner, so fewer runs share a tick.
 """
 
 from __future__ import annotations
@@ -51,9 +52,26 @@ def _rate(agent, q, epochs, max_steps):
 
 def _timed_steps(agent, epochs: int, max_steps: int) -> float:
     """Seconds per agent step (transition) of ``agent`` over its next ``epochs`` epochs."""
+    return _timed(agent, epochs, max_steps)[0]
+
+
+def _timed(agent, epochs: int, max_steps: int) -> tuple[float, float]:
+    """Seconds per agent step and per tick (one batched ``_step`` over the active runs) of ``agent`` over its
+    next ``epochs`` epochs: an agent whose runs finish sooner has fewer active runs per tick, so its cost per
+    step is its cost per tick over fewer steps."""
+    ticks = [0]
+    step = agent._step
+
+    def counted(*args):
+        ticks[0] += 1
+        return step(*args)
+
+    agent._step = counted
     steps0, t0 = agent.agent_steps, time.perf_counter()
     agent.train(epochs, max_steps)
-    return (time.perf_counter() - t0) / (agent.agent_steps - steps0)
+    dt = time.perf_counter() - t0
+    del agent._step
+    return dt / (agent.agent_steps - steps0), dt / ticks[0]
 
 
 def _clone(agent):
@@ -112,7 +130,9 @@ def step_cost_rows(quick: bool = False, repeats: int = 3) -> list[dict]:
                     kinds = [("new", base)] + ([("today", base)] if key != "flat" else [])
                     for kind, src in kinds:
                         a = _clone(src) if kind == "new" else _as_today(src, q)
-                        times.setdefault((key, window, kind), []).append(_timed_steps(a, epochs, cap))
+                        per_step, per_tick = _timed(a, epochs, cap)
+                        times.setdefault((key, window, kind), []).append(per_step)
+                        times.setdefault((key, window, kind, "tick"), []).append(per_tick)
         med = {k: float(np.median(v)) for k, v in times.items()}
         for s in hier:
             for mode in ("exact", "learned"):
@@ -122,9 +142,10 @@ def step_cost_rows(quick: bool = False, repeats: int = 3) -> list[dict]:
                     name = f"step L{'-'.join(map(str, s))} {mode} R={R} {window}"
                     when = "from task start" if window == "start" else f"after {warm} epochs"
                     note = f"ring {n}, Q1, continuing, cap {cap}, {epochs} epochs {when}, median of {repeats}"
+                    tick = med[("flat", window, "new", "tick")] / med[((s, mode), window, "new", "tick")]
                     rows.append({"name": f"{name} vs flat", "value": 1e6 * new, "unit": "us/step",
                                  "baseline": 1e6 * flat, "ratio": flat / new,
-                                 "note": note + "; target ratio >= 0.5 (at most 2x flat)"})  # fmt: skip
+                                 "note": note + f"; target ratio >= 0.5 (at most 2x flat); per tick {tick:.2f}"})  # fmt: skip
                     rows.append({"name": f"{name} vs today", "value": 1e6 * new, "unit": "us/step",
                                  "baseline": 1e6 * today, "ratio": today / new,
                                  "note": "baseline: today's agent (benchmarks/frozen_online.py)"})  # fmt: skip

@@ -277,11 +277,14 @@ class StackCache:
             self.q_hat = np.full(q_hat.shape, np.nan)
         q = q_hat[idx]
         self.q_hat[idx] = q
+        masks = [] if self.direct else [(q == v).astype(np.float64) for v in self.values]  # shared by the layers
         for j, u in enumerate(self.ups):
             self.nb[j][idx] = q @ u.P_TB.T
-            if not self.direct:
-                masks = [(q == v).astype(np.float64) for v in self.values]
-                self.S[j][idx] = np.stack([m @ u.PB2.T for m in masks], axis=2)
+            if masks:
+                S = np.empty((idx.size, u.k, len(masks)))
+                for d, m in enumerate(masks):
+                    S[:, :, d] = m @ u.PB2.T
+                self.S[j][idx] = S
         for l, lib in enumerate(self.libs):
             self.wB[l][idx] = q @ lib.C
         if self.top is not None:
