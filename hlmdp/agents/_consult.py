@@ -39,7 +39,7 @@ class Consultation:
     sampling: str
     weighted: bool
 
-    def _fit_w(self, l: int, idx: np.ndarray, q_T: np.ndarray, w0: np.ndarray) -> np.ndarray:
+    def _fit_w(self, l: int, idx: np.ndarray, q_T: np.ndarray, w0: np.ndarray | None) -> np.ndarray:
         """Eqn 4.7 for library ``l`` of runs ``idx`` against ``[q̂_B; q_T]`` (the boundary part cached)."""
         lib = self._libs[l]
         if self._opt.fit == "nnls":
@@ -96,7 +96,7 @@ class Consultation:
         reads = self._read_layers(s)
         depth = len(self._ups)
         dense = dense or self._opt.read == "soft"
-        q_hat = self.q_hat[idx]
+        q_hat = self.q_hat[idx] if dense else None  # the cached paths read q̂_B through the caches
         lam = self._learn_reads(idx, reads) if self.z_up else None
         if self.z_up:
             zT = self.z_up[depth - 1][idx]  # learned top-layer desirability
@@ -111,15 +111,12 @@ class Consultation:
             zT = self._cache.top[idx]  # the same, cached per q̂_B
         for j in range(depth, 0, -1):
             up, lib, t = self._ups[j - 1], self._libs[j - 1], reads[j - 1]
-            w0 = self.w[idx] if j == 1 else np.zeros((idx.size, up.k))
+            nnls = self._opt.fit == "nnls"  # only the non-negative fit is warm-started
+            w0 = (self.w[idx] if j == 1 else np.zeros((idx.size, up.k))) if nnls else None
             if dense:
                 b = t if t.ndim == 2 else np.eye(up.k)[t]
                 q_T = in_paint_dense(up, np.hstack([zT, q_hat]), b)
-                w = (
-                    lib.fit_nnls(q_hat, q_T, w0, self._opt.nnls_iter)
-                    if self._opt.fit == "nnls"
-                    else fit_dense(lib, q_hat, q_T)
-                )
+                w = lib.fit_nnls(q_hat, q_T, w0, self._opt.nnls_iter) if nnls else fit_dense(lib, q_hat, q_T)
             else:
                 q_T = in_paint(up, self._cache, j - 1, idx, t, zT, self.q_hat)
                 w = self._fit_w(j - 1, idx, q_T, w0)

@@ -277,7 +277,8 @@ class StackCache:
             self.q_hat = np.full(q_hat.shape, np.nan)
         q = q_hat[idx]
         self.q_hat[idx] = q
-        masks = [] if self.direct else [(q == v).astype(np.float64) for v in self.values]  # shared by the layers
+        # One mask per boundary value, shared by the layers.
+        masks = [] if self.direct else [(q == v).astype(np.float64) for v in self.values]
         for j, u in enumerate(self.ups):
             self.nb[j][idx] = q @ u.P_TB.T
             if masks:

@@ -300,7 +300,8 @@ class OnlineMLMDP(Consultation, ZLearning):
 
     def _rates(self, idx: np.ndarray) -> np.ndarray:
         """Learning rates (Eqn A.5) of runs ``idx``: the same numbers as :func:`learning_rate`, one gather."""
-        self._ensure_rates(2 * int(self.epoch.max(initial=0)) + 2)
+        if not self._training:  # train() has sized the tables for every epoch it runs
+            self._ensure_rates(2 * int(self.epoch.max(initial=0)) + 2)
         return self._rate_tab[self.epoch[idx]]
 
     def _mix_weight(self, runs_idx: np.ndarray) -> np.ndarray:
@@ -469,7 +470,7 @@ class OnlineMLMDP(Consultation, ZLearning):
             has = prev >= 0
             if has.any():
                 self._learn_layer(l, r[has], prev[has], self._ups[l - 1].k + b[has])
-        self.w[r] = self._fit_w(0, r, self.q_T[r], self.w[r])
+        self.w[r] = self._fit_w(0, r, self.q_T[r], self.w[r] if self._opt.fit == "nnls" else None)
         self._fresh[r] = False
 
 
