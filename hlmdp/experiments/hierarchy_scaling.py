@@ -10,7 +10,8 @@ batched), continuing episodes (``nongoal="continue"``, :mod:`hlmdp.agents.zlearn
 
 Ring family (``ring_family``): ``"thesis"`` (default) keeps the per-step cost and shadow weight of
 appendix A.1 (0.1, 0.1) at every ``n``, so desirability decays by the same factor per step whatever ``n`` and
-a ring of 1800 is not a ring of 200 seen finer (its ``Z`` spans 300 orders of magnitude, 5400 underflows).
+a ring of 1800 is not a ring of 200 seen finer (its ``Z`` spans 300 orders of magnitude, 5400 underflows:
+a region library then keeps ``log Z`` and the ``"evidence"`` agent scores from it, :mod:`hlmdp.agents.online`).
 ``"refined"`` makes ring(3n) ring(n) refined: cost and shadow weight scaled by ``(200 / n)^2``. A passive
 walk on the ring is diffusive (``n^2`` steps to cross it), and ``z = q_I P z`` in the continuum limit is
 ``z'' = 2 c z`` per unit step, so ``z`` at a fixed *fraction* of the ring is invariant when ``c n^2`` is; the
