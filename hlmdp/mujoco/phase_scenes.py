@@ -82,16 +82,21 @@ register(
 )
 
 
-# reacher: the shoulder wraps, the elbow's range is +-160 deg; a bang-bang reach stays within |qvel| <= 7.3.
-# 32 x 28 x 7 x 7 = 43,904 cells, 16 samples, hold 5: 3.51e6 physics steps.
+# reacher: the shoulder wraps; a bang-bang reach stays within |qvel| <= 7.3. The elbow's range is +-160 deg
+# (2.7925 rad), but its limit is soft: torque into it holds the elbow at 2.88 rad, a swing into it reaches
+# 2.96. So the elbow's outer cell centres lie beyond those (+-2.968 rad: 30 cells over +-3.07): with the
+# grid ending at the limit, a state pressed into it took the log z of the edge cell's centre (2.69 rad,
+# inside the reward of a target near the base) while its own fingertip missed the target, and the policy
+# pressed on.
+# 32 x 30 x 7 x 7 = 47,040 cells, 16 samples, hold 5: 3.76e6 physics steps.
 register(
     Scene(
         name="dmc_reacher_phase",
         file=DM_CONTROL_PREFIX + "reacher",
         discretisation=GridSettings(
-            cells=(32, 28, 7, 7),
-            lo=(-np.pi, -2.7925, -8.0, -8.0),
-            hi=(np.pi, 2.7925, 8.0, 8.0),
+            cells=(32, 30, 7, 7),
+            lo=(-np.pi, -3.07, -8.0, -8.0),
+            hi=(np.pi, 3.07, 8.0, 8.0),
             wrap=(True, False, False, False),
             hold=5,
             brake=0,

@@ -15,10 +15,14 @@ formulations are Todorov's 2009 ones, :mod:`hlmdp.solvers.average_cost`):
   the target read from each observation) is solved again whenever the target changes;
 * every ``hold`` env steps, from the true moving state, the candidate controls (the ``{lo, mid, hi}**nu``
   grid and ``n_candidates`` random ones, :func:`hlmdp.mujoco.executors.receding_candidates`) are simulated
-  one macro-step ahead, and the one whose landing ``x'`` has the highest ``log z(x')`` (interpolated over
-  the cell centres) plus, when the suite's reward depends on the control, ``(r(x', u) - r(x', 0)) / lam``
-  (the cell cost is the reward at zero control) is applied. Reaching, swinging up and staying all come
-  from ``z``.
+  one macro-step ahead, and the one whose landing ``x'`` scores best is applied. The score is
+  ``log z(x') = -cost(x') / lam + log (P z)(x')`` (the average-cost Bellman equation at ``x'``) with the
+  continuation ``log (P z)`` interpolated over the cell centres and the landing's own cost exact:
+  ``cost(x') = 1 - r(x', u)``, the suite's reward at the landing state and the control (``exact_cost``).
+  Interpolating the cell costs instead rates a landing by the centres about it: a target smaller than a
+  cell (reacher-hard) left the arm at rest at a centre inside the reward, its fingertip 1 mm outside.
+  ``exact_cost=False`` interpolates ``log z`` itself, plus the control term ``(r(x', u) - r(x', 0)) /
+  lam`` where the reward depends on the control. Reaching, swinging up and staying all come from ``z``.
 """
 
 from __future__ import annotations
@@ -51,7 +55,9 @@ class PhaseLMDPPolicy(Policy):
         task: the env's :class:`~hlmdp.envs.descriptions.PhaseTask`: its reward gives the cell costs
             (taken at the first step of a task and again whenever the target in the observation moves),
             its ``lam`` and ``horizon`` the solve.
-        control_term: add the reward's control dependence at the landing (None: when the reward has one).
+        control_term: score the landing with the reward's control dependence (None: when it has one).
+        exact_cost: score a landing with its own cost, the suite's reward there, and interpolate only
+            ``log (P z)`` (see the module); False: interpolate ``log z`` (the cell costs).
         n_candidates: random candidate controls per decision beside the ``3**nu`` grid.
         seed: the policy's random stream (the random candidates).
     """
@@ -62,6 +68,7 @@ class PhaseLMDPPolicy(Policy):
         task: PhaseTask,
         *,
         control_term: bool | None = None,
+        exact_cost: bool = True,
         n_candidates: int = 16,
         seed: int | np.random.Generator | None = None,
     ) -> None:
@@ -71,6 +78,9 @@ class PhaseLMDPPolicy(Policy):
             raise TypeError(f"task must be a PhaseTask, got {type(task).__name__}")
         if control_term is not None and not isinstance(control_term, bool | np.bool_):
             raise TypeError(f"control_term must be None or a bool, got {control_term!r}")
+        if not isinstance(exact_cost, bool | np.bool_):
+            raise TypeError(f"exact_cost must be a bool, got {exact_cost!r}")
+        self.exact_cost = bool(exact_cost)
         self.graph, self.description = graph, task
         self.lam, self.horizon, self.target_in_obs = float(task.lam), task.horizon, task.target_in_obs
         self.model, self.nq, self.hold = graph.model, graph.settings.nq, graph.settings.hold
@@ -99,6 +109,7 @@ class PhaseLMDPPolicy(Policy):
         seed: int | np.random.Generator | None = None,
         graph_overrides: dict | None = None,
         control_term: bool | None = None,
+        exact_cost: bool = True,
         n_candidates: int = 16,
     ) -> PhaseLMDPPolicy:
         """The policy of a dm_control task (``hlmdp/DMC-<domain>-<task>-v0`` or its env) from the env's
@@ -117,7 +128,14 @@ class PhaseLMDPPolicy(Policy):
                 changes["horizon"] = horizon
             task = dataclasses.replace(task, **changes)
             graph = discretise(task.scene, **(graph_overrides or {}))
-            policy = cls(graph, task, control_term=control_term, n_candidates=n_candidates, seed=seed)
+            policy = cls(
+                graph,
+                task,
+                control_term=control_term,
+                exact_cost=exact_cost,
+                n_candidates=n_candidates,
+                seed=seed,
+            )
         except BaseException:
             if owned:
                 e.close()
@@ -143,6 +161,8 @@ class PhaseLMDPPolicy(Policy):
             self.graph.lmdp, 1.0 - r, lam=self.lam, passive=self.passive, horizon=self.horizon
         )
         self._field = self.graph.log_z_field(self.task.interior_log_z)
+        if self.exact_cost:  # the continuation log (P z) = log z + cost / lam (blocked cells keep the floor)
+            self._field[self.graph.flat] += (1.0 - r) / self.lam
         self.solves += 1
         return self.task
 
@@ -207,18 +227,29 @@ class PhaseLMDPPolicy(Policy):
 
     def _decide(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """The candidate with the best landing score (see the module)."""
+        ck, score = self.landing_scores(qpos, qvel)
+        return ck[int(np.argmax(score))]
+
+    def landing_scores(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """This decision's candidate controls ``(C, nu)`` (drawn from the policy's stream) and the score of
+        each one's landing ``(C,)`` from the state ``(qpos, qvel)`` (see the module)."""
+        if self.task is None:
+            raise RuntimeError("no task yet: act on an observation first (the target comes with it)")
         if self._sim is None:
             self._sim = Simulator(self.model, nthread=1)
         ck = receding_candidates(self.model.actuator_ctrlrange, self.n_candidates, self.rng, 1)[0]
         C, nq = len(ck), self.nq
-        state = self._sim.states_at(qpos[None], qvel[None])
+        state = self._sim.states_at(
+            np.asarray(qpos, dtype=np.float64)[None], np.asarray(qvel, dtype=np.float64)[None]
+        )
         fin = self._sim.macro(np.repeat(state, C, axis=0), ck, self.hold, 0)
-        land = fin[:, 1 : 1 + 2 * nq]  # [time, qpos, qvel, ...]
-        score = self.graph.interpolate(self._field, land)
+        q, v = fin[:, 1 : 1 + nq], fin[:, 1 + nq : 1 + 2 * nq]  # [time, qpos, qvel, ...]
+        score = self.graph.interpolate(self._field, fin[:, 1 : 1 + 2 * nq])
+        if self.exact_cost:
+            return ck, score - (1.0 - self._reward(q, v, ck if self._control_term else None)) / self.lam
         if self._control_term:
-            r_u = self._reward(land[:, :nq], land[:, nq:], ck)
-            score = score + (r_u - self._reward(land[:, :nq], land[:, nq:])) / self.lam
-        return ck[int(np.argmax(score))]
+            score = score + (self._reward(q, v, ck) - self._reward(q, v)) / self.lam
+        return ck, score
 
 
 def describe_phase(env: gym.Env) -> PhaseTask:

@@ -170,3 +170,64 @@ def test_swing_up_ids_get_their_phase_policy(monkeypatch, tmp_path):
     with pytest.raises(ValueError, match="lam must be a positive number"):
         PhaseLMDPPolicy.for_env(env, lam=0.0, graph_overrides=tiny)
     env.close()
+
+
+@pytest.mark.parametrize("name", ["dmc_reacher_phase"])
+def test_phase_grid_holds_states_pressed_into_a_soft_joint_limit(name):
+    """A joint limit is soft: full control into it holds the joint beyond its range. A state beyond the
+    outer cell centre takes the edge cell's log z (clamped interpolation), so a grid ending at the range
+    let a reacher pressed into its elbow limit score as well as a target next to the limit."""
+    import mujoco
+
+    from hlmdp.mujoco.scenes import SCENES, load_model
+
+    s = SCENES[name].discretisation
+    m = load_model(name)
+    d = mujoco.MjData(m)
+    half = (np.array(s.hi) - np.array(s.lo)) / np.array(s.cells) / 2
+    for a in range(m.nu):
+        j = int(m.actuator_trnid[a, 0])
+        if not m.jnt_limited[j]:
+            continue
+        k = int(m.jnt_qposadr[j])
+        for side, u in ((1, 1.0), (0, -1.0)):
+            mujoco.mj_resetData(m, d)
+            d.qpos[k] = m.jnt_range[j, side]
+            d.ctrl[a] = u * m.actuator_ctrlrange[a, side]
+            pressed = []
+            for _ in range(300):
+                mujoco.mj_step(m, d)
+                pressed.append(d.qpos[k])
+            assert s.lo[k] + half[k] < min(pressed) and max(pressed) < s.hi[k] - half[k], (name, k, side)
+
+
+class _VelocityReward:
+    """A reward linear in the velocity: the cell centres' multilinear interpolation is exact for it."""
+
+    def __call__(self, qpos, qvel=None, ctrl=None):
+        v = np.zeros(len(qpos)) if qvel is None else np.asarray(qvel)[:, 0]
+        return 0.5 + 0.09 * v
+
+    def close(self):
+        pass
+
+
+def test_exact_landing_cost_agrees_with_interpolated_cells_where_interpolation_is_exact(pendulum):
+    """exact_cost scores a landing by interpolated log (P z) = log z + cost / lam and its own cost: for a
+    reward the interpolation reproduces, that is the interpolated log z, decision for decision."""
+    from hlmdp.envs.descriptions import PhaseTask
+    from hlmdp.policies import PhaseLMDPPolicy
+
+    task = PhaseTask("dmc_pendulum", _VelocityReward, 0.25)
+    pols = [PhaseLMDPPolicy(pendulum, task, exact_cost=e, seed=0) for e in (True, False)]
+    assert pols[0].control_term is False and pols[0].exact_cost and not pols[1].exact_cost
+    x = np.random.default_rng(1).uniform([-np.pi, -3.0], [np.pi, 3.0], size=(40, 2))
+    for q, v in zip(x[:, :1], x[:, 1:], strict=True):
+        (c0, s0), (c1, s1) = (p.landing_scores(q, v) for p in pols)
+        np.testing.assert_array_equal(c0, c1)  # the same stream draws the same candidates
+        np.testing.assert_allclose(s0, s1, rtol=0, atol=1e-9)
+        assert np.ptp(s0) > 0.1  # the candidates differ
+    acts = [[p.act(o) for o in x for _ in range(p.hold)][:: p.hold] for p in pols]
+    np.testing.assert_array_equal(acts[0], acts[1])
+    with pytest.raises(TypeError, match="exact_cost must be a bool"):
+        PhaseLMDPPolicy(pendulum, task, exact_cost="yes")
