@@ -44,20 +44,25 @@ register(
     )
 )
 # cartpole (x, theta, xdot, thetadot) and acrobot (shoulder, elbow and their velocities): 4-D, RK4.
+# cartpole: the cells are dense about the upright balance at the centre, at rest (warp about the origin;
+# theta = 0 is upright); the rail's limit at +-1.8 m is soft (full force holds the cart at 1.804 m), so the
+# outer cell centres (+-1.83 m) lie beyond it, as for the reacher's elbow.
+# 15 x 36 x 15 x 30 = 243,000 cells, 16 samples, hold 4: 1.56e7 physics steps.
 register(
     Scene(
         name="dmc_cartpole",
         file=DM_CONTROL_PREFIX + "cartpole",
         discretisation=GridSettings(
             cells=(15, 36, 15, 30),
-            lo=(-1.8, -np.pi, -4.0, -12.0),
-            hi=(1.8, np.pi, 4.0, 12.0),
+            lo=(-2.0, -np.pi, -4.0, -12.0),
+            hi=(2.0, np.pi, 4.0, 12.0),
             wrap=(False, True, False, False),
             hold=4,
             brake=0,
             samples=16,
             phase=True,
             chunk=1024,
+            warp=(1.3, 1.5, 1.5, 1.5),
         ),
         tags=("cartpole", "phase", "dm_control"),
     )

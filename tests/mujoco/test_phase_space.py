@@ -172,34 +172,34 @@ def test_swing_up_ids_get_their_phase_policy(monkeypatch, tmp_path):
     env.close()
 
 
-@pytest.mark.parametrize("name", ["dmc_reacher_phase"])
+@pytest.mark.parametrize("name", ["dmc_reacher_phase", "dmc_cartpole"])
 def test_phase_grid_holds_states_pressed_into_a_soft_joint_limit(name):
     """A joint limit is soft: full control into it holds the joint beyond its range. A state beyond the
     outer cell centre takes the edge cell's log z (clamped interpolation), so a grid ending at the range
     let a reacher pressed into its elbow limit score as well as a target next to the limit."""
     import mujoco
 
+    from hlmdp.mujoco.grid import Grid
     from hlmdp.mujoco.scenes import SCENES, load_model
 
     s = SCENES[name].discretisation
+    grid = Grid(s)
+    outer = grid.point(np.stack([np.full(grid.d, 0.5), np.array(s.cells) - 0.5]))  # the outer centres
     m = load_model(name)
     d = mujoco.MjData(m)
-    half = (np.array(s.hi) - np.array(s.lo)) / np.array(s.cells) / 2
     for a in range(m.nu):
         j = int(m.actuator_trnid[a, 0])
         if not m.jnt_limited[j]:
             continue
         k = int(m.jnt_qposadr[j])
-        for side, u in ((1, 1.0), (0, -1.0)):
+        for side in (0, 1):  # full control towards the lower, then the upper limit, from the limit at rest
             mujoco.mj_resetData(m, d)
-            d.qpos[k] = m.jnt_range[j, side]
-            d.ctrl[a] = u * m.actuator_ctrlrange[a, side]
+            d.qpos[k], d.ctrl[a] = m.jnt_range[j, side], m.actuator_ctrlrange[a, side]
             pressed = []
             for _ in range(300):
                 mujoco.mj_step(m, d)
                 pressed.append(d.qpos[k])
-            assert s.lo[k] + half[k] < min(pressed) and max(pressed) < s.hi[k] - half[k], (name, k, side)
-
+            assert outer[0, k] < min(pressed) and max(pressed) < outer[1, k], (name, k, side)
 
 class _VelocityReward:
     """A reward linear in the velocity: the cell centres' multilinear interpolation is exact for it."""
