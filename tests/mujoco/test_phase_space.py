@@ -201,6 +201,7 @@ def test_phase_grid_holds_states_pressed_into_a_soft_joint_limit(name):
                 pressed.append(d.qpos[k])
             assert outer[0, k] < min(pressed) and max(pressed) < outer[1, k], (name, k, side)
 
+
 class _VelocityReward:
     """A reward linear in the velocity: the cell centres' multilinear interpolation is exact for it."""
 
