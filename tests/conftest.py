@@ -2,15 +2,13 @@ import os
 
 import pytest
 
-from hlmdp import parallel
-
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("HLMDP_QUIET", "1")
 
 # The end-to-end runs that take the longest (each >= 40 s of one worker under load in a `--durations` run:
 # whole experiments, demos, README blocks, killed-and-resumed runs, local clusters). They stay in the suite
 # and `make test` runs them; they are marked `slow` (`pytest -m "not slow"` is the quick loop while
-# editing) and start first, so that with `-n 2 --dist worksteal` the short tests fill in around them
+# editing) and start first (after the few tests on the session's Ray / Dask clusters), so that with `-n 2 --dist worksteal` the short tests fill in around them
 # instead of one long test running alone at the end.
 SLOW = (
     "tests/agents/test_agents.py::test_controlled_learning_improves_steps",
@@ -43,8 +41,11 @@ def pytest_configure(config):
 
 
 def _cluster_of(item) -> int:
-    """0 for a test on the session's Ray cluster, 1 on its Dask cluster, 2 for any other test."""
+    """-1 for a test that needs Ray not started in its process, 0 for a test on the session's Ray cluster,
+    1 on its Dask cluster, 2 for any other test."""
     names = set(getattr(item, "fixturenames", ()))
+    if "ray_not_started" in names:
+        return -1
     params = item.callspec.params if hasattr(item, "callspec") else {}
     for k, kind in enumerate(CLUSTERS):
         if f"{kind}_cluster" in names or kind in (params.get("cluster"), params.get("backend")):
@@ -63,11 +64,24 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: (_cluster_of(item), item.get_closest_marker("slow") is None))
 
 
+@pytest.fixture
+def ray_not_started():
+    """For a test of what ``init_ray`` does before Ray runs in this process: the session's Ray cluster,
+    once started, stays up, so such a test is ordered before every cluster test (above)."""
+    import sys
+
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        pytest.fail("Ray already runs in this process: run this test before the cluster tests")
+
+
 # One local Ray cluster and one local Dask cluster per test session (2 CPUs each), started on first use;
 # the tests of the optional backends share them instead of starting their own per map.
 @pytest.fixture(scope="session")
 def ray_cluster():
     """``Backend("ray")`` on a running local 2-CPU Ray cluster (maps reuse it and leave it running)."""
+    from hlmdp import parallel  # after MUJOCO_GL is set above (hlmdp's import reads it)
+
     ray = pytest.importorskip("ray", reason="ray extra not installed")
     started = parallel.init_ray(parallel.Backend("ray", workers=2))
     yield parallel.Backend("ray")
@@ -78,6 +92,8 @@ def ray_cluster():
 @pytest.fixture(scope="session")
 def dask_cluster():
     """``Backend("dask", address=...)`` of a running local Dask cluster of 2 single-thread processes."""
+    from hlmdp import parallel
+
     distributed = pytest.importorskip("dask.distributed", reason="dask extra not installed")
     cluster = distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None

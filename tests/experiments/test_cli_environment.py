@@ -64,7 +64,7 @@ def test_an_address_that_answers_passes():
     parallel._check_reachable("auto", "ray")  # no port: left to ray
 
 
-def test_init_ray_refuses_an_unreachable_address_without_waiting_on_ray():
+def test_init_ray_refuses_an_unreachable_address_without_waiting_on_ray(ray_not_started):
     pytest.importorskip("ray")
     with pytest.raises(ConnectionError, match=r"cannot connect to the ray cluster at 127\.0\.0\.1:"):
         parallel.init_ray(parallel.Backend("ray", address=f"127.0.0.1:{_closed_port()}"))
