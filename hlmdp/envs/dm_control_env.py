@@ -68,12 +68,14 @@ _LAYOUTS = ("flat", "hlmdp")
 HLMDP_LAYOUT_DOMAINS = ("reacher", "point_mass", "pendulum", "cartpole", "acrobot")
 _DESCRIBED = {"reacher": "dmc_reacher", "point_mass": "dmc_point_mass"}  # domain -> scene of its graph
 # domain -> (phase-space scene, lam, horizon). lam measured on dev episodes (pendulum: 0.1 swings up late or
-# never in some episodes, 0.3-1.0 alike; cartpole: 1.0 above 0.3); reacher's target moves every episode: a
-# 50-macro-step horizon (250 env steps, several times the longest reach) gives the average-cost policy's
-# returns at a fiftieth of its iterations.
+# never in some episodes, 0.3-1.0 alike; cartpole on its warped graph, 5-10 dev episodes each: 0.3 518,
+# 1 563, 3 673, 10 691 / 632, 30 712 / 713: a large lam keeps u* near the passive dynamics, whose smoother
+# cost-to-go ranks the landings near the balance better on these cells); reacher's target moves every
+# episode: a 50-macro-step horizon (250 env steps, several times the longest reach) gives the average-cost
+# policy's returns at a fiftieth of its iterations.
 _PHASE = {
     "pendulum": ("dmc_pendulum", 0.3, None),
-    "cartpole": ("dmc_cartpole", 1.0, None),
+    "cartpole": ("dmc_cartpole", 30.0, None),
     "acrobot": ("dmc_acrobot", 1.0, None),
     "reacher": ("dmc_reacher_phase", 0.5, 50),
     "point_mass": ("dmc_point_mass_phase", 0.5, None),
