@@ -12,7 +12,9 @@ import pytest
 from hlmdp.experiment import find_experiments, run_experiment
 from hlmdp.parallel import Backend
 
-SET = {"runs": 2000, "epochs": 20}  # fig3_4 --quick with ~1 s per seed, so a kill lands half-way
+# fig3_4 --quick with ~0.3 s per seed on an idle core: a kill after the first 2 seed files lands with 4 seeds to
+# go, and even a poller stalled for several seeds' time under load kills before the 6th
+SET = {"runs": 500, "epochs": 20}
 SEEDS = 6
 
 
@@ -60,8 +62,11 @@ def test_killed_process_run_resumes_and_matches_a_serial_run(experiments, tmp_pa
 
 def test_fig3_3_process_pool_equals_serial(experiments, tmp_path):
     e = experiments["fig3_3"]
-    a = run_experiment(e, tmp_path / "a", quick=True, seeds=2)
-    b = run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=Backend("process", workers=2))
+    short = {"epochs": 10}  # the wiring only: every task of the sequence, a quarter of the quick episodes
+    a = run_experiment(e, tmp_path / "a", quick=True, seeds=2, overrides=short)
+    b = run_experiment(
+        e, tmp_path / "b", quick=True, seeds=2, overrides=short, backend=Backend("process", workers=2)
+    )
     ja = json.loads((tmp_path / "a" / "fig3_3.json").read_text())
     jb = json.loads((tmp_path / "b" / "fig3_3.json").read_text())
     assert ja["results"] == jb["results"]
@@ -91,14 +96,20 @@ def test_fig3_3_pooled_statistics_equal_those_of_all_runs(experiments):
     assert np.array_equal(one[0], seeds[0].mean(0)) and np.array_equal(one[1], seeds[0].std(0))
 
 
-@pytest.mark.parametrize("backend", ["ray", "dask"])
-def test_per_seed_experiment_on_a_local_cluster_equals_serial(experiments, tmp_path, backend):
-    pytest.importorskip(
-        "ray" if backend == "ray" else "dask.distributed", reason=f"{backend} extra not installed"
-    )
-    e = experiments["fig3_4"]
-    run_experiment(e, tmp_path / "a", quick=True, seeds=2)
-    run_experiment(e, tmp_path / "b", quick=True, seeds=2, backend=Backend(backend, workers=2))
-    ja = json.loads((tmp_path / "a" / "fig3_4.json").read_text())
+@pytest.fixture(scope="module")
+def fig3_4_serial(experiments, tmp_path_factory):
+    """fig3_4 --quick at 2 seeds, serially: the reference of both cluster runs (one run, not one each)."""
+    out = tmp_path_factory.mktemp("fig3_4_serial")
+    run_experiment(experiments["fig3_4"], out, quick=True, seeds=2)
+    return json.loads((out / "fig3_4.json").read_text())
+
+
+@pytest.mark.parametrize("cluster", ["ray", "dask"], indirect=True)
+def test_per_seed_experiment_on_a_local_cluster_equals_serial(experiments, fig3_4_serial, tmp_path, cluster):
+    # on the session's local cluster (tests/conftest.py), as `--backend ray|dask --address ...` runs it; a
+    # map that starts its own cluster: tests/parallel (test_a_ray_map_shuts_down_only_a_cluster_it_started,
+    # test_a_dask_map_without_an_address_runs_on_a_cluster_of_its_own)
+    run_experiment(experiments["fig3_4"], tmp_path / "b", quick=True, seeds=2, backend=cluster)
     jb = json.loads((tmp_path / "b" / "fig3_4.json").read_text())
-    assert ja["results"] == jb["results"]
+    assert fig3_4_serial["results"] == jb["results"]
+    assert jb["seeds"] == fig3_4_serial["seeds"] == [0, 1]
