@@ -189,7 +189,7 @@ def test_a_finished_cli_command_leaves_no_stop_behind(tmp_path):
 
     parser = cli.build_parser
     try:
-        cli.build_parser = lambda: _OneCommand(interrupted)
+        cli.build_parser = lambda **kwargs: _OneCommand(interrupted)
         assert cli.main(["x"]) == 130
     finally:
         cli.build_parser = parser
