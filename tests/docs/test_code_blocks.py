@@ -28,12 +28,15 @@ def workspace(tmp_path_factory) -> Path:
     return ws
 
 
-def environment(ws: Path) -> dict[str, str]:
+def environment(ws: Path, cache: Path) -> dict[str, str]:
     venv_bin = str(Path(sys.executable).parent)  # as after `source .venv/bin/activate`
     return {
         **os.environ,
         "PATH": venv_bin + os.pathsep + os.environ.get("PATH", ""),
-        "CI": "true",  # no progress bars; graphs go to the usual cache ($HLMDP_CACHE or ~/.cache/hlmdp)
+        "CI": "true",  # no progress bars
+        "HLMDP_CACHE": str(
+            cache
+        ),  # the session's graph cache: a graph another test built is loaded, not resampled
         "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa"),
     }
 
@@ -43,7 +46,7 @@ def test_pages_have_blocks():
 
 
 @pytest.mark.parametrize("block", BLOCKS, ids=[str(b.path.relative_to(ROOT)) + f":{b.line}" for b in BLOCKS])
-def test_block(block, workspace):
+def test_block(block, workspace, quick_graph_cache):
     if block.mode == "skip":
         pytest.skip(block.reason)
     if block.mode == "parse":
@@ -61,7 +64,12 @@ def test_block(block, workspace):
         script = quick_script(block.text) if block.mode == "quick" else block.text
         argv = ["bash", "-e", "-o", "pipefail", "-c", script]
     r = subprocess.run(
-        argv, cwd=workspace, env=environment(workspace), capture_output=True, text=True, timeout=900
+        argv,
+        cwd=workspace,
+        env=environment(workspace, quick_graph_cache),
+        capture_output=True,
+        text=True,
+        timeout=900,
     )
     assert r.returncode == 0, (
         f"{block.id} failed (exit {r.returncode}):\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
