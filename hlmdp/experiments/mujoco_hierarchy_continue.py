@@ -8,7 +8,11 @@ reacher2 at its own 24^2 grid with ``k4``, ``k16``, ``k48`` and the ``k^k = N`` 
 Every hierarchy runs with ``higher="exact"`` and ``higher="learned"``. Results per graph: ``agents[name]`` (names
 ``flat``, ``k16_exact``, ``L144-36-9-2_learned``, ...) with the statistics of
 :func:`hlmdp.experiments.fig6_4_continue.compare` and ``best_ratio`` (the best hierarchy's mean steps over
-flat's).
+flat's), gathered over the graphs in ``best_ratio_to_flat[graph]``.
+
+The agents blend under ``weighting``: the thesis' narrative schedule by default (Sec. 4.3's text), or
+``"evidence"``, which keeps the library in control until the base layer has gathered evidence at a state
+(``evidence_decay``; :class:`hlmdp.agents.online.OnlineMLMDP`).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from hlmdp.agents.online import expected_episode_steps
-from hlmdp.experiment import Config, Experiment
+from hlmdp.experiment import Config, Experiment, NonNegative
 from hlmdp.experiments import mujoco_hierarchy as mh
 from hlmdp.experiments.fig6_4_continue import compare, layer_name, plot_panels, prefix_hierarchies
 from hlmdp.hierarchy import heuristic_sizes
@@ -34,6 +38,8 @@ class MujocoContinueConfig(Config):
     max_steps: int = 100
     nongoal: Literal["terminate", "continue"] = "continue"
     highers: tuple[Literal["exact", "learned"], ...] = ("exact", "learned")
+    weighting: Literal["narrative", "literal", "geometric", "evidence"] = "narrative"
+    evidence_decay: NonNegative = 1e-3
     graphs: dict[str, mh.GraphSettings] = field(default_factory=lambda: dict(mh.CONFIG.graphs))
 
 
@@ -53,7 +59,7 @@ def run(config: MujocoContinueConfig, seeds):
         named = {_name(s): hier[tuple(s)] for s in specs}
         agents = compare(
             lm, tasks, named, config.highers, seeds, epochs=config.epochs, max_steps=config.max_steps,
-            nongoal=config.nongoal,
+            nongoal=config.nongoal, weighting=config.weighting, evidence_decay=config.evidence_decay,
         )  # fmt: skip
         optimal = [expected_episode_steps(lm, lm.solve(q), q, config.max_steps)["mean_steps"] for q in tasks]
         ratios = {n: a["ratio_to_flat"] for n, a in agents.items() if n != "flat"}
@@ -66,7 +72,11 @@ def run(config: MujocoContinueConfig, seeds):
             "best": best,
             "best_ratio": ratios[best],
         }
-    return {"graphs": out, "targets": [list(map(float, t)) for t in config.targets]}
+    return {
+        "graphs": out,
+        "best_ratio_to_flat": {key: g["best_ratio"] for key, g in out.items()},
+        "targets": [list(map(float, t)) for t in config.targets],
+    }
 
 
 def plot(record):

@@ -60,4 +60,36 @@ def test_mujoco_hierarchy_continue_quick(experiments, tmp_path, monkeypatch, qui
     for g in res["graphs"].values():
         _check_agents(g["agents"], ["flat"], cfg["epochs"] * len(res["targets"]), cfg["max_steps"])
         assert g["best"] in g["agents"] and g["best_ratio"] == g["agents"][g["best"]]["ratio_to_flat"]
+        ratios = [a["ratio_to_flat"] for name, a in g["agents"].items() if name != "flat"]
+        assert g["best_ratio"] == min(ratios)
+    assert res["best_ratio_to_flat"] == {key: g["best_ratio"] for key, g in res["graphs"].items()}
     assert (tmp_path / "mujoco_hierarchy_continue.png").stat().st_size > 0
+
+
+def test_mujoco_hierarchy_continue_passes_its_weighting_to_the_agents(monkeypatch):
+    """``weighting`` / ``evidence_decay`` reach every hierarchical agent (the library-in-control option)."""
+    from dataclasses import replace
+
+    from hlmdp.experiments import mujoco_hierarchy_continue as mhc
+
+    seen = []
+
+    def compare(lm, tasks, named, highers, seeds, **kw):
+        seen.append(kw)
+        return {"flat": {"ratio_to_flat": 1.0}, "k4_exact": {"ratio_to_flat": 0.5}}
+
+    class Graph:
+        n, lmdp = 3, None
+
+    monkeypatch.setattr(mhc, "compare", compare)
+    monkeypatch.setattr(mhc, "discretise", lambda scene, **o: Graph())
+    monkeypatch.setattr(mhc, "prefix_hierarchies", lambda lm, specs: {tuple(s): None for s in specs})
+    monkeypatch.setattr(mhc, "expected_episode_steps", lambda *a: {"mean_steps": 1.0})
+    monkeypatch.setattr(mhc.mh, "regions", lambda targets: [])
+    cfg = replace(
+        mhc.QUICK, weighting="evidence", evidence_decay=0.25, graphs=dict(list(mhc.QUICK.graphs.items())[:1])
+    )
+    Graph.lmdp = type("L", (), {"n_interior": 4, "n_boundary": 2, "goal": None, "solve": None})()
+    out = mhc.run(cfg, [0, 1])
+    assert [(k["weighting"], k["evidence_decay"]) for k in seen] == [("evidence", 0.25)]
+    assert out["best_ratio_to_flat"] == {next(iter(cfg.graphs)): 0.5}
